@@ -1,0 +1,13 @@
+"""chaosmission: chaotic coverage patrol missions for drones."""
+
+from chaosmission.errors import ChaosmissionError, FieldError, PlanningError, SafetyViolation
+from chaosmission.field import Field, load_field
+
+__all__ = [
+    "ChaosmissionError",
+    "Field",
+    "FieldError",
+    "PlanningError",
+    "SafetyViolation",
+    "load_field",
+]

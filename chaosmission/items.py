@@ -1,0 +1,64 @@
+"""MAVLink mission items as plain typed values.
+
+A :class:`MissionItem` has exactly the fields of MAVLink's MISSION_ITEM_INT, so that what
+is exported, uploaded and read back can be compared field by field. Enum values always
+come from pymavlink's generated constants (``mavutil.mavlink.MAV_CMD_NAV_WAYPOINT``, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pymavlink import mavutil
+
+MAV = mavutil.mavlink
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MISSION_ITEM_INT: x/y are latitude/longitude in degrees x 1e7 (integers)."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = MAV.MAV_MISSION_TYPE_MISSION
+
+    @property
+    def lat_deg(self) -> float:
+        """Latitude in degrees."""
+        return self.x / 1e7
+
+    @property
+    def lon_deg(self) -> float:
+        """Longitude in degrees."""
+        return self.y / 1e7
+
+
+def degrees_to_e7(deg: float) -> int:
+    """Degrees to the MAVLink integer encoding (degrees x 1e7), rounded to nearest."""
+    return int(round(deg * 1e7))
+
+
+@dataclass(frozen=True)
+class MissionBundle:
+    """Everything one sortie sends to a vehicle: mission, geofence and rally items.
+
+    ``mission`` is numbered as it is uploaded (for ArduPilot, item 0 is home). ``fence``
+    holds MAV_MISSION_TYPE_FENCE items (polygon vertices, param1 = vertex count), ``rally``
+    MAV_MISSION_TYPE_RALLY items. ``home`` is (lat, lon, alt AMSL m).
+    """
+
+    mission: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...]
+    rally: tuple[MissionItem, ...]
+    firmware: str
+    home: tuple[float, float, float]
