@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 from pyproj import CRS, Transformer
+from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 
@@ -47,7 +48,8 @@ class LocalFrame:
 
     def geometry_to_local(self, geom: BaseGeometry) -> BaseGeometry:
         """Project a lon/lat shapely geometry to the local frame."""
-        return shapely.transform(geom, lambda xy: np.column_stack(self.to_local(xy[:, 0], xy[:, 1])))
+        return shapely.transform(
+            geom, lambda xy: np.column_stack(self.to_local(xy[:, 0], xy[:, 1])))
 
     def geometry_to_geo(self, geom: BaseGeometry) -> BaseGeometry:
         """Unproject a local-frame shapely geometry to lon/lat."""
@@ -58,3 +60,32 @@ def frame_centred_on(geom_lonlat: BaseGeometry) -> LocalFrame:
     """The local frame centred on the bounding-box centre of a lon/lat geometry."""
     minx, miny, maxx, maxy = geom_lonlat.bounds
     return LocalFrame(lon0=(minx + maxx) / 2.0, lat0=(miny + maxy) / 2.0)
+
+
+@dataclass(frozen=True)
+class LocalField:
+    """A field in the local metric frame: what every later planning stage works on."""
+
+    frame: LocalFrame
+    geofence: Polygon
+    nofly: tuple[Polygon, ...]
+    home: tuple[float, float] | None = None
+
+
+def project_field(fence: Polygon, nofly: tuple[Polygon, ...],
+                  home: tuple[float, float] | None, frame: LocalFrame | None = None) -> LocalField:
+    """Project a lon/lat geofence, its no-fly zones and home (lon, lat) to a local frame.
+
+    The frame defaults to one centred on the geofence.
+    """
+    frame = frame or frame_centred_on(fence)
+    local_home = None
+    if home is not None:
+        hx, hy = frame.to_local(np.array([home[0]]), np.array([home[1]]))
+        local_home = (float(hx[0]), float(hy[0]))
+    return LocalField(
+        frame=frame,
+        geofence=frame.geometry_to_local(fence),
+        nofly=tuple(frame.geometry_to_local(p) for p in nofly),
+        home=local_home,
+    )

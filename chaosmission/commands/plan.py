@@ -1,0 +1,113 @@
+"""``chaosmission plan FIELD --out DIR``: plan a field and write the plan folder."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from chaosmission.coverage import ORDERS
+from chaosmission.errors import ChaosmissionError
+from chaosmission.metrics import DEFAULT_SWATH_M
+from chaosmission.outputs import write_plan_folder
+from chaosmission.pipeline import (
+    DEFAULT_FENCE_MARGIN_M,
+    DEFAULT_N1,
+    DEFAULT_NOFLY_MARGIN_M,
+    DEFAULT_RESOLUTION_M,
+    Plan,
+    PlanSettings,
+    plan_field,
+)
+
+
+class UsageError(ChaosmissionError):
+    """A command-line value that parses but makes no sense."""
+
+    exit_code = 2
+
+
+def _grid_angle(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or degrees, got {text!r}") from None
+
+
+def add_plan_options(parser: argparse.ArgumentParser) -> None:
+    """Every planning option, shared by ``plan``, ``upload`` and ``fly``."""
+    g = parser.add_argument_group("planning")
+    g.add_argument("--seed", type=int, default=None,
+                   help="integer seed to replay a patrol; default: 128 secure random bits, "
+                        "recorded in report.json")
+    g.add_argument("--k", type=float, default=8.0,
+                   help="Standard map parameter K (default 8: full mapping, largest Lyapunov "
+                        "exponent in the paper)")
+    g.add_argument("--n1", type=int, default=DEFAULT_N1,
+                   help=f"chaotic iterations per loop, split by sub-region area "
+                        f"(default {DEFAULT_N1})")
+    g.add_argument("--loops", type=int, default=1,
+                   help="loops of the coverage connected-path (default 1)")
+    g.add_argument("--order", choices=ORDERS, default="cw",
+                   help="order of sub-regions: clockwise, counter-clockwise, or random per loop")
+    g.add_argument("--resolution-m", type=float, default=DEFAULT_RESOLUTION_M,
+                   help=f"grid cell size in metres (default {DEFAULT_RESOLUTION_M:g})")
+    g.add_argument("--fence-margin-m", type=float, default=DEFAULT_FENCE_MARGIN_M,
+                   help=f"keep this far inside the geofence (default {DEFAULT_FENCE_MARGIN_M:g})")
+    g.add_argument("--nofly-margin-m", type=float, default=DEFAULT_NOFLY_MARGIN_M,
+                   help=f"keep this far from no-fly zones (default {DEFAULT_NOFLY_MARGIN_M:g})")
+    g.add_argument("--swath-m", type=float, default=DEFAULT_SWATH_M,
+                   help=f"sensor swath width for the coverage figures "
+                        f"(default {DEFAULT_SWATH_M:g})")
+    g.add_argument("--grid-angle", type=_grid_angle, default="auto",
+                   help="grid rotation in degrees, or 'auto' to align it with the field")
+    g.add_argument("--decomposition", default="best",
+                   choices=["best", "paper", "top_bottom", "bottom_top", "left_right",
+                            "right_left", "greedy_rows", "greedy_columns"],
+                   help="sub-region decomposition: fewest sub-regions over all methods (best), "
+                        "over the paper's four merge directions (paper), or one by name")
+
+
+def settings_from(args: argparse.Namespace) -> PlanSettings:
+    """The PlanSettings the parsed options ask for."""
+    for name in ("n1", "loops"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    for name in ("resolution_m", "swath_m"):
+        if not getattr(args, name) > 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be positive")
+    return PlanSettings(
+        k=args.k, n1=args.n1, loops=args.loops, order=args.order,
+        resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
+        nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
+        decomposition=args.decomposition, seed=args.seed,
+    )
+
+
+def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
+    """Plan ``args.field`` with the parsed options and write the plan folder ``out_dir``."""
+    plan = plan_field(str(args.field), settings_from(args))
+    return plan, write_plan_folder(plan, out_dir)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan, write, and print a short summary."""
+    plan, out = plan_into(args, Path(args.out))
+    m = plan.metrics
+    print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
+          f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
+          f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    print(f"wrote {out}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``plan`` sub-command."""
+    parser = sub.add_parser("plan", help="plan a chaotic patrol for a field",
+                            description="Plan a chaotic coverage patrol for a field (GeoJSON or "
+                                        "QGroundControl .plan) and write the plan folder.")
+    parser.add_argument("field", help="field file: GeoJSON FeatureCollection or .plan")
+    parser.add_argument("--out", required=True, help="output folder (created or replaced)")
+    add_plan_options(parser)
+    parser.set_defaults(run=run)

@@ -1,0 +1,314 @@
+"""Decomposition of the free cells into rectangular iterative sub-regions (paper 4.1-4.2).
+
+On a grid the paper's construction reads as follows. A cut line runs along every
+horizontal obstacle (or fence) edge and extends until it meets an obstacle or the fence;
+between two adjacent horizontal cut lines every row of free cells has the same extent, so
+Algorithm 1's merge of all cells S_x between two adjacent parallel lines, per connected
+run, is: take the maximal runs of free cells in each row and chain a run with the run in
+the next row whenever both have exactly the same extent. Merging from top to bottom or
+from bottom to top chains the same runs (only the order in which sub-regions are found
+and numbered differs), and likewise left to right and right to left on columns; all four
+directions are computed and the one with the fewest sub-regions is kept, as the paper
+asks.
+
+Beyond the paper: a run chaining partition is closed under merging two neighbours whose
+union is a rectangle, but it cuts a staircase (any edge not aligned with the grid) into
+one strip per row. The greedy sweep below lets a rectangle grow into the next row
+whenever that row's run contains it and starts new rectangles only for what is left
+over; its leftovers are then merged with neighbours wherever the union is a rectangle.
+All candidates are kept to the same invariant (every free cell in exactly one
+sub-region) and the one with the fewest sub-regions wins, the paper's on a tie.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+
+from chaosmission.grid import Grid
+
+PAPER_DIRECTIONS = ("top_bottom", "bottom_top", "left_right", "right_left")
+
+
+@dataclass(frozen=True)
+class Rect:
+    """An axis-aligned rectangle in grid-frame metres."""
+
+    u0: float
+    v0: float
+    u1: float
+    v1: float
+
+    @property
+    def width(self) -> float:
+        """Extent along u."""
+        return self.u1 - self.u0
+
+    @property
+    def height(self) -> float:
+        """Extent along v."""
+        return self.v1 - self.v0
+
+    @property
+    def area(self) -> float:
+        """Area in square metres."""
+        return self.width * self.height
+
+    def contains(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Whether points lie in the closed rectangle (vectorized)."""
+        return (u >= self.u0) & (u <= self.u1) & (v >= self.v0) & (v <= self.v1)
+
+    def intersection(self, other: Rect) -> Rect:
+        """The (possibly degenerate) overlap of two rectangles."""
+        return Rect(max(self.u0, other.u0), max(self.v0, other.v0),
+                    min(self.u1, other.u1), min(self.v1, other.v1))
+
+
+@dataclass(frozen=True)
+class SubRegion:
+    """An iterative sub-region SI_x: a free rectangle of cells [i0, i1) x [j0, j1)."""
+
+    id: int
+    i0: int
+    j0: int
+    i1: int
+    j1: int
+    rect: Rect
+
+    @property
+    def cells(self) -> int:
+        """Number of grid cells."""
+        return (self.i1 - self.i0) * (self.j1 - self.j0)
+
+
+@dataclass(frozen=True)
+class Portal:
+    """The boundary segment two neighbouring sub-regions share, in grid-frame metres.
+
+    ``axis`` is "u" for a vertical edge (at u = ``position``, spanning v in [lo, hi]) and
+    "v" for a horizontal one (at v = ``position``, spanning u in [lo, hi]).
+    """
+
+    a: int
+    b: int
+    axis: str
+    position: float
+    lo: float
+    hi: float
+
+    @property
+    def length(self) -> float:
+        """Length of the shared segment in metres."""
+        return self.hi - self.lo
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """Sub-regions, their adjacency graph with portals, and the method that produced them."""
+
+    grid: Grid
+    subregions: tuple[SubRegion, ...]
+    portals: dict[tuple[int, int], Portal]
+    method: str
+    small: tuple[int, ...]
+
+    def neighbours(self, region_id: int) -> list[int]:
+        """Ids of the sub-regions sharing a portal with ``region_id``, ascending."""
+        return self._adjacency[region_id]
+
+    def portal(self, a: int, b: int) -> Portal:
+        """The portal between two neighbours (either order)."""
+        return self.portals[(a, b) if a < b else (b, a)]
+
+    def region_of(self, u: float, v: float) -> int:
+        """The id of the sub-region containing grid-frame point (u, v)."""
+        g = self.grid
+        i = int(np.clip((u - g.origin_u) // g.resolution_m, 0, g.shape[1] - 1))
+        j = int(np.clip((v - g.origin_v) // g.resolution_m, 0, g.shape[0] - 1))
+        label = int(self.labels[j, i])
+        if label < 0:
+            raise KeyError(f"point ({u:.2f}, {v:.2f}) is not in any sub-region")
+        return label
+
+    @property
+    def labels(self) -> np.ndarray:
+        """Per-cell sub-region id, -1 for blocked cells."""
+        return self._labels
+
+    def __post_init__(self) -> None:
+        adjacency: dict[int, list[int]] = {r.id: [] for r in self.subregions}
+        for a, b in self.portals:
+            adjacency[a].append(b)
+            adjacency[b].append(a)
+        for ids in adjacency.values():
+            ids.sort()
+        object.__setattr__(self, "_adjacency", adjacency)
+        labels = np.full(self.grid.shape, -1, dtype=np.int64)
+        for r in self.subregions:
+            labels[r.j0:r.j1, r.i0:r.i1] = r.id
+        object.__setattr__(self, "_labels", labels)
+
+
+Box = tuple[int, int, int, int]  # (i0, j0, i1, j1) in cells, ends exclusive
+
+
+def row_runs(free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Maximal runs of free cells per row: (row, first column, end column), row-major."""
+    padded = np.pad(free.astype(np.int8), ((0, 0), (1, 1)))
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)
+    _, ends = np.nonzero(step == -1)
+    return rows, starts, ends
+
+
+def chain_equal_runs(free: np.ndarray) -> list[Box]:
+    """The paper's merge along rows: chain runs of identical extent in consecutive rows."""
+    rows, starts, ends = row_runs(free)
+    order = np.lexsort((rows, ends, starts))
+    rows, starts, ends = rows[order], starts[order], ends[order]
+    same = np.zeros(len(rows), dtype=bool)
+    same[1:] = (starts[1:] == starts[:-1]) & (ends[1:] == ends[:-1]) & (rows[1:] == rows[:-1] + 1)
+    group = np.cumsum(~same) - 1
+    n = int(group[-1]) + 1 if len(group) else 0
+    j0 = np.full(n, np.iinfo(np.int64).max)
+    j1 = np.zeros(n, dtype=np.int64)
+    np.minimum.at(j0, group, rows)
+    np.maximum.at(j1, group, rows + 1)
+    i0 = np.zeros(n, dtype=np.int64)
+    i1 = np.zeros(n, dtype=np.int64)
+    i0[group], i1[group] = starts, ends
+    return [(int(a), int(b), int(c), int(d)) for a, b, c, d in zip(i0, j0, i1, j1, strict=True)]
+
+
+def greedy_sweep(free: np.ndarray) -> list[Box]:
+    """Grow each open rectangle into the next row while that row's run contains it."""
+    rows, starts, ends = row_runs(free)
+    boxes: list[Box] = []
+    open_boxes: dict[tuple[int, int], int] = {}  # (i0, i1) -> first row
+    bounds = np.searchsorted(rows, np.arange(free.shape[0] + 1))
+    for j in range(free.shape[0] + 1):
+        lo, hi = (bounds[j], bounds[j + 1]) if j < free.shape[0] else (0, 0)
+        runs = list(zip(starts[lo:hi].tolist(), ends[lo:hi].tolist(), strict=True))
+        still: dict[tuple[int, int], int] = {}
+        for (a, b), first in open_boxes.items():
+            if any(s <= a and b <= e for s, e in runs):
+                still[(a, b)] = first
+            else:
+                boxes.append((a, first, b, j))
+        for s, e in runs:
+            taken = sorted(k for k in still if s <= k[0] and k[1] <= e)
+            cursor = s
+            for a, b in taken:
+                if a > cursor:
+                    still[(cursor, a)] = j
+                cursor = b
+            if cursor < e:
+                still[(cursor, e)] = j
+        open_boxes = still
+    return boxes
+
+
+def merge_rectangular_unions(boxes: list[Box]) -> list[Box]:
+    """Merge neighbours whose union is a rectangle until no such pair is left."""
+    boxes = list(boxes)
+    while True:
+        merged = _merge_pass(boxes)
+        if len(merged) == len(boxes):
+            return merged
+        boxes = merged
+
+
+def _merge_pass(boxes: list[Box]) -> list[Box]:
+    """One pass: each box absorbs the box directly above or right of it with the same span."""
+    above = {(i0, i1, j0): k for k, (i0, j0, i1, _) in enumerate(boxes)}
+    right = {(j0, j1, i0): k for k, (i0, j0, _, j1) in enumerate(boxes)}
+    alive = [True] * len(boxes)
+    for k, (i0, j0, i1, j1) in enumerate(boxes):
+        if not alive[k]:
+            continue
+        up, side = above.get((i0, i1, j1)), right.get((j0, j1, i1))
+        if up is not None and alive[up]:
+            boxes[k], alive[up] = (i0, j0, i1, boxes[up][3]), False
+        elif side is not None and alive[side]:
+            boxes[k], alive[side] = (i0, j0, boxes[side][2], j1), False
+    return [b for b, keep in zip(boxes, alive, strict=True) if keep]
+
+
+def _transpose(boxes: list[Box]) -> list[Box]:
+    return [(j0, i0, j1, i1) for i0, j0, i1, j1 in boxes]
+
+
+def candidate_partitions(free: np.ndarray) -> dict[str, list[Box]]:
+    """Every partition considered, by name: the paper's four directions and the greedy sweeps."""
+    rows = chain_equal_runs(free)
+    cols = _transpose(chain_equal_runs(free.T))
+    return {
+        "top_bottom": sorted(rows, key=lambda b: (-b[3], b[0])),
+        "bottom_top": sorted(rows, key=lambda b: (b[1], b[0])),
+        "left_right": sorted(cols, key=lambda b: (b[0], -b[3])),
+        "right_left": sorted(cols, key=lambda b: (-b[2], -b[3])),
+        "greedy_rows": merge_rectangular_unions(greedy_sweep(free)),
+        "greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
+    }
+
+
+def decompose(grid: Grid, min_side_m: float = 0.0, method: str = "best") -> Decomposition:
+    """Partition the free cells into sub-regions and build their adjacency graph.
+
+    ``method`` is "best" (fewest sub-regions over all candidates, the paper's on a tie),
+    "paper" (fewest over the paper's four directions) or a candidate's name. Sub-regions
+    with a side shorter than ``min_side_m`` are reported in ``small``.
+    """
+    candidates = candidate_partitions(grid.free)
+    if method in ("best", "paper"):
+        names = [n for n in candidates if method == "best" or n in PAPER_DIRECTIONS]
+        method = min(names, key=lambda n: len(candidates[n]))
+    boxes = candidates[method]
+    regions = tuple(_subregion(k, box, grid) for k, box in enumerate(boxes))
+    small = tuple(r.id for r in regions if min(r.rect.width, r.rect.height) < min_side_m)
+    return Decomposition(grid, regions, find_portals(regions, grid), method, small)
+
+
+def _subregion(k: int, box: Box, grid: Grid) -> SubRegion:
+    i0, j0, i1, j1 = box
+    r, u0, v0 = grid.resolution_m, grid.origin_u, grid.origin_v
+    return SubRegion(k, i0, j0, i1, j1, Rect(u0 + i0 * r, v0 + j0 * r, u0 + i1 * r, v0 + j1 * r))
+
+
+def find_portals(regions: tuple[SubRegion, ...], grid: Grid) -> dict[tuple[int, int], Portal]:
+    """Neighbours share an edge segment at least one cell long; one portal per pair."""
+    portals: dict[tuple[int, int], Portal] = {}
+    r = grid.resolution_m
+    for axis, origin, span_origin in (("u", grid.origin_u, grid.origin_v),
+                                      ("v", grid.origin_v, grid.origin_u)):
+        ending: dict[int, list[tuple[int, int, int]]] = defaultdict(list)
+        starting: dict[int, list[tuple[int, int, int]]] = defaultdict(list)
+        for s in regions:
+            if axis == "u":
+                ending[s.i1].append((s.j0, s.j1, s.id))
+                starting[s.i0].append((s.j0, s.j1, s.id))
+            else:
+                ending[s.j1].append((s.i0, s.i1, s.id))
+                starting[s.j0].append((s.i0, s.i1, s.id))
+        for line, left in ending.items():
+            for lo, hi, a, b in _overlaps(sorted(left), sorted(starting.get(line, []))):
+                key = (a, b) if a < b else (b, a)
+                portals[key] = Portal(key[0], key[1], axis, origin + line * r,
+                                      span_origin + lo * r, span_origin + hi * r)
+    return portals
+
+
+def _overlaps(first: list[tuple[int, int, int]], second: list[tuple[int, int, int]]):
+    """Pairs of intervals, one from each sorted list, overlapping by at least one cell."""
+    k = 0
+    for lo_a, hi_a, a in first:
+        while k < len(second) and second[k][1] <= lo_a:
+            k += 1
+        m = k
+        while m < len(second) and second[m][0] < hi_a:
+            lo, hi = max(lo_a, second[m][0]), min(hi_a, second[m][1])
+            if hi > lo:
+                yield lo, hi, a, second[m][2]
+            m += 1

@@ -1,0 +1,169 @@
+"""Rasterize the free space onto a metric grid, as an inner approximation.
+
+A cell is free only if it lies entirely inside the geofence shrunk by ``fence_margin_m``
+and entirely outside every no-fly zone grown by ``nofly_margin_m``. Everything later
+(sub-regions, safety zones, waypoints) is built from free cells, so this inner
+approximation is what makes the path safe by construction; the safety gate checks it
+again independently.
+
+How it is exact without a Python loop over cells: the blocked set (the grid's bounding box
+minus the free region) is cut into one horizontal strip per grid row with one vectorized
+shapely call. Each connected piece of a strip spans the whole strip height at most, so a
+cell of that row meets the piece's interior exactly when the cell's open column interval
+overlaps the piece's open x-extent. Marking those column ranges is a difference array
+and a cumulative sum in numpy. Obstacle edges lying exactly on grid lines therefore block
+nothing on their free side: the paper's case (margins 0) rasterizes exactly.
+
+Grid frame: (u, v) is the local frame (x east, y north) rotated by ``angle_deg``
+counter-clockwise, so that a field aligned at that angle has axis-aligned cells.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+
+from chaosmission.errors import PlanningError
+from chaosmission.projection import LocalField
+
+# Coordinates within this distance of a grid line are taken to lie on it, so that round-off
+# in the projection (1e-9 m) does not block a whole row or column of cells. It is half the
+# safety gate's tolerance, so the gate still sees every snapped cell as safe.
+SNAP_M = 0.5e-6
+# Buffering replaces arcs by chords; growing a margin by 1 % more than asked keeps the
+# rasterized margin conservative for the default 8 segments per quarter circle (chord
+# error 0.5 %).
+MARGIN_INFLATION = 1.01
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The free cells of a field; cell (row j, column i) is the square
+    [u0 + i r, u0 + (i+1) r] x [v0 + j r, v0 + (j+1) r] in the grid frame.
+    """
+
+    angle_deg: float
+    origin_u: float
+    origin_v: float
+    resolution_m: float
+    free: np.ndarray
+    free_region: BaseGeometry
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, columns)."""
+        return self.free.shape  # type: ignore[return-value]
+
+    @property
+    def cell_area_m2(self) -> float:
+        """The area of one cell."""
+        return self.resolution_m**2
+
+    @property
+    def free_area_m2(self) -> float:
+        """The rasterized free area (free cells times cell area)."""
+        return float(self.free.sum()) * self.cell_area_m2
+
+    def to_grid_frame(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Local frame (x, y) to grid frame (u, v)."""
+        c, s = _cos_sin(self.angle_deg)
+        x, y = np.asarray(x, float), np.asarray(y, float)
+        return x * c + y * s, -x * s + y * c
+
+    def to_local(self, u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grid frame (u, v) to local frame (x, y)."""
+        c, s = _cos_sin(self.angle_deg)
+        u, v = np.asarray(u, float), np.asarray(v, float)
+        return u * c - v * s, u * s + v * c
+
+    def cell_centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Grid-frame centres (u, v) of every cell, as two (rows, columns) arrays."""
+        rows, cols = self.shape
+        r = self.resolution_m
+        u = self.origin_u + (np.arange(cols) + 0.5) * r
+        v = self.origin_v + (np.arange(rows) + 0.5) * r
+        return np.meshgrid(u, v)
+
+
+def _cos_sin(angle_deg: float) -> tuple[float, float]:
+    a = math.radians(angle_deg)
+    return math.cos(a), math.sin(a)
+
+
+def auto_grid_angle(fence: Polygon) -> float:
+    """The angle in (-45, 45] degrees of the fence's minimum rotated rectangle.
+
+    Aligning the grid with it turns a rotated rectangular field into one rectangle of
+    cells instead of a staircase.
+    """
+    envelope = shapely.oriented_envelope(fence)
+    coords = np.asarray(envelope.exterior.coords)
+    dx, dy = coords[1] - coords[0]
+    angle = math.degrees(math.atan2(dy, dx)) % 90.0
+    return angle - 90.0 if angle > 45.0 else angle
+
+
+def free_region(local: LocalField, fence_margin_m: float, nofly_margin_m: float) -> BaseGeometry:
+    """The fence shrunk by its margin minus every no-fly zone grown by its margin (local frame)."""
+    if fence_margin_m < 0 or nofly_margin_m < 0:
+        raise PlanningError(
+            f"margins must not be negative (fence {fence_margin_m} m, no-fly {nofly_margin_m} m)"
+        )
+    inside = local.geofence
+    if fence_margin_m > 0:
+        inside = inside.buffer(-fence_margin_m * MARGIN_INFLATION)
+    blocked = [z.buffer(nofly_margin_m * MARGIN_INFLATION) if nofly_margin_m > 0 else z
+               for z in local.nofly]
+    return inside.difference(shapely.union_all(blocked)) if blocked else inside
+
+
+def rasterize(local: LocalField, resolution_m: float, fence_margin_m: float,
+              nofly_margin_m: float, grid_angle: float | str = "auto") -> Grid:
+    """Rasterize the field's free space (see the module docstring for the method)."""
+    if not resolution_m > 0:
+        raise PlanningError(f"resolution_m must be positive, got {resolution_m}")
+    angle = auto_grid_angle(local.geofence) if grid_angle == "auto" else float(grid_angle)
+    region_local = free_region(local, fence_margin_m, nofly_margin_m)
+    if region_local.is_empty:
+        raise PlanningError("no free area is left once the fence and no-fly margins are applied")
+    c, s = _cos_sin(angle)
+    # shapely's affine_transform takes [a, b, d, e, xoff, yoff]: u = a x + b y, v = d x + e y.
+    region = shapely.affinity.affine_transform(region_local, [c, s, -s, c, 0.0, 0.0])
+    umin, vmin, umax, vmax = region.bounds
+    snap = SNAP_M / resolution_m
+    cols = max(1, math.ceil((umax - umin) / resolution_m - snap))
+    rows = max(1, math.ceil((vmax - vmin) / resolution_m - snap))
+    free = _free_cells(region, umin, vmin, resolution_m, rows, cols)
+    if not free.any():
+        raise PlanningError(
+            f"no grid cell of {resolution_m} m fits in the free area; use a finer --resolution-m"
+        )
+    return Grid(angle, umin, vmin, resolution_m, free, region)
+
+
+def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
+                rows: int, cols: int) -> np.ndarray:
+    """Mark cells whose interior misses the blocked set (difference array per row strip)."""
+    frame_box = shapely.box(u0 - r, v0 - r, u0 + (cols + 1) * r, v0 + (rows + 1) * r)
+    blocked = frame_box.difference(region)
+    row_v = v0 + np.arange(rows) * r
+    strips = shapely.box(u0 - r, row_v, u0 + (cols + 1) * r, row_v + r)
+    pieces, row = shapely.get_parts(shapely.intersection(blocked, strips), return_index=True)
+    bounds = shapely.bounds(pieces).reshape(-1, 4)
+    # Pieces thinner than the snap tolerance are round-off slivers along a grid line.
+    real = ((bounds[:, 2] - bounds[:, 0]) > SNAP_M) & ((bounds[:, 3] - bounds[:, 1]) > SNAP_M)
+    bounds, row = bounds[real], row[real]
+    snap = SNAP_M / r
+    first = np.floor((bounds[:, 0] - u0) / r + snap).astype(np.int64)
+    last = np.ceil((bounds[:, 2] - u0) / r - snap).astype(np.int64)
+    first = np.clip(first, 0, cols)
+    last = np.clip(last, 0, cols)
+    marks = np.zeros((rows, cols + 1), dtype=np.int32)
+    np.add.at(marks, (row, first), 1)
+    np.add.at(marks, (row, last), -1)
+    return np.cumsum(marks[:, :cols], axis=1) == 0

@@ -1,0 +1,131 @@
+"""Coverage metrics of a path over the free cells, vectorized.
+
+* coverage: a free cell counts as covered when its centre lies within swath/2 of the
+  path. The path is sampled densely; a distance transform of the cells holding samples
+  settles every cell that is clearly in or out, and only the cells near the swath's edge
+  are measured exactly against the samples with a k-d tree (sample spacing makes that
+  error below a millimetre).
+* evenness: the coefficient of variation of visit counts. A visit is one leg passing
+  through a cell; counts are taken on swath-sized cells (a leg sweeps a strip one swath
+  wide, so finer cells would count the same pass several times), over those whose
+  centre is free.
+* lawnmower ratio: path length over the lawnmower ideal free_area / swath.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from scipy.spatial import cKDTree
+
+from chaosmission.coverage import TRANSITION, CoveragePath
+from chaosmission.grid import Grid
+
+DEFAULT_SWATH_M = 10.0
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The figures every plan reports."""
+
+    swath_m: float
+    free_area_m2: float
+    waypoints: int
+    path_length_m: float
+    coverage_fraction: float
+    lawnmower_ratio: float
+    evenness_cv: float
+    nt: int
+    max_transition_steps: int
+    transition_share: float
+
+
+def sample_polyline(uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``spacing`` metres or closer along each leg, and each point's leg index."""
+    uv = np.asarray(uv, float)
+    if len(uv) < 2:
+        return uv.reshape(-1, 2), np.zeros(len(uv), dtype=np.int64)
+    delta = np.diff(uv, axis=0)
+    pieces = np.maximum(1, np.ceil(np.hypot(delta[:, 0], delta[:, 1]) / spacing)).astype(np.int64)
+    leg = np.repeat(np.arange(len(delta)), pieces + 1)
+    start = np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
+    t = (np.arange(len(leg)) - start) / np.repeat(pieces, pieces + 1)
+    return uv[leg] + delta[leg] * t[:, None], leg
+
+
+def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
+    """Boolean (rows, columns) mask of free cells whose centre is within swath/2 of the path."""
+    radius = swath_m / 2.0
+    r = grid.resolution_m
+    spacing = min(r, radius) / 4.0
+    samples, _ = sample_polyline(uv, spacing)
+    rows, cols = grid.shape
+    i = np.clip(((samples[:, 0] - grid.origin_u) // r).astype(np.int64), 0, cols - 1)
+    j = np.clip(((samples[:, 1] - grid.origin_v) // r).astype(np.int64), 0, rows - 1)
+    holds = np.zeros(grid.shape, dtype=bool)
+    holds[j, i] = True
+    approx = distance_transform_edt(~holds) * r
+    slack = r / math.sqrt(2.0) + spacing
+    covered = approx + slack <= radius
+    unsure = grid.free & ~covered & (approx - slack <= radius)
+    if unsure.any():
+        cu, cv = grid.cell_centres()
+        tree = cKDTree(samples)
+        dist, _ = tree.query(np.column_stack([cu[unsure], cv[unsure]]), k=1,
+                             distance_upper_bound=radius + spacing)
+        covered[unsure] = dist <= radius
+    return covered & grid.free
+
+
+def visit_counts(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
+    """Legs passing through each swath-sized cell whose centre is free (1-D array)."""
+    size = swath_m
+    samples, leg = sample_polyline(uv, size / 4.0)
+    rows, cols = grid.shape
+    ncols = max(1, math.ceil(cols * grid.resolution_m / size))
+    nrows = max(1, math.ceil(rows * grid.resolution_m / size))
+    ci = np.clip(((samples[:, 0] - grid.origin_u) // size).astype(np.int64), 0, ncols - 1)
+    cj = np.clip(((samples[:, 1] - grid.origin_v) // size).astype(np.int64), 0, nrows - 1)
+    cell = cj * ncols + ci
+    pairs = np.unique(np.column_stack([leg, cell]), axis=0)
+    counts = np.bincount(pairs[:, 1], minlength=nrows * ncols)
+    cu = grid.origin_u + (np.arange(ncols) + 0.5) * size
+    cv = grid.origin_v + (np.arange(nrows) + 0.5) * size
+    fi = np.clip(((cu - grid.origin_u) // grid.resolution_m).astype(np.int64), 0, cols - 1)
+    fj = np.clip(((cv - grid.origin_v) // grid.resolution_m).astype(np.int64), 0, rows - 1)
+    free_centre = grid.free[np.ix_(fj, fi)].ravel()
+    return counts[free_centre]
+
+
+def path_length(uv: np.ndarray) -> float:
+    """Length of the polyline in metres."""
+    return float(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T).sum()) if len(uv) > 1 else 0.0
+
+
+def measure(grid: Grid, path: CoveragePath, swath_m: float) -> Metrics:
+    """All metrics of a coverage path."""
+    if not swath_m > 0:
+        raise ValueError(f"swath_m must be positive, got {swath_m}")
+    uv = path.uv
+    leg_lengths = np.hypot(*np.diff(uv, axis=0).T) if len(uv) > 1 else np.zeros(0)
+    length = float(leg_lengths.sum())
+    in_transition = path.kind[1:] == TRANSITION
+    free_cells = int(grid.free.sum())
+    covered = int(covered_cells(grid, uv, swath_m).sum())
+    visits = visit_counts(grid, uv, swath_m)
+    mean = visits.mean() if len(visits) else 0.0
+    return Metrics(
+        swath_m=swath_m,
+        free_area_m2=grid.free_area_m2,
+        waypoints=len(uv),
+        path_length_m=length,
+        coverage_fraction=covered / free_cells,
+        lawnmower_ratio=length / (grid.free_area_m2 / swath_m),
+        evenness_cv=float(visits.std() / mean) if mean > 0 else 0.0,
+        nt=path.nt,
+        max_transition_steps=path.max_transition_steps,
+        transition_share=float(leg_lengths[in_transition].sum() / length) if length else 0.0,
+    )

@@ -1,0 +1,168 @@
+"""The plan folder: path.geojson, report.json and the exports, written all or nothing.
+
+Everything is first written into a hidden temporary folder beside the target and only
+then moved into place, so that a failure at any point leaves no half-written folder.
+An existing folder is replaced only when it is itself a chaosmission output (it holds a
+report.json), never a folder of someone else's files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+import shapely
+from shapely.geometry import mapping
+
+from chaosmission.decomposition import Rect
+from chaosmission.errors import ChaosmissionError
+from chaosmission.pipeline import Plan
+from chaosmission.transitions import SafetyZone
+
+Writer = Callable[[Plan, Path], None]
+
+
+class OutputError(ChaosmissionError):
+    """The output folder cannot be written."""
+
+    exit_code = 2
+
+
+def rect_lonlat(plan: Plan, rect: Rect) -> shapely.Polygon:
+    """A grid-frame rectangle as a lon/lat polygon."""
+    corners = np.array([(rect.u0, rect.v0), (rect.u1, rect.v0), (rect.u1, rect.v1),
+                        (rect.u0, rect.v1)])
+    x, y = plan.grid.to_local(corners[:, 0], corners[:, 1])
+    lon, lat = plan.local.frame.to_geo(x, y)
+    return shapely.Polygon(np.column_stack([lon, lat]))
+
+
+def safety_zones(plan: Plan) -> list[SafetyZone]:
+    """The distinct safety zones the path used, in order of first use."""
+    zones: list[SafetyZone] = []
+    for transition, _ in plan.path.transitions:
+        if transition.zone not in zones:
+            zones.append(transition.zone)
+    return zones
+
+
+def _rect_entry(plan: Plan, rect: Rect) -> dict:
+    return {
+        "corner_m": [rect.u0 - plan.grid.origin_u, rect.v0 - plan.grid.origin_v],
+        "size_m": [rect.width, rect.height],
+        "area_m2": rect.area,
+    }
+
+
+def report(plan: Plan) -> dict:
+    """The report.json content: settings, seed, sub-regions, safety zones, metrics, timings.
+
+    Corners are in metres in the grid frame, from the grid's origin (the lower-left corner
+    of the free area's bounding box, rotated by ``grid_angle_deg``).
+    """
+    m, s = plan.metrics, plan.settings
+    return {
+        "seed": plan.seed,
+        "k": s.k,
+        "n1": s.n1,
+        "loops": s.loops,
+        "order": s.order,
+        "resolution_m": s.resolution_m,
+        "fence_margin_m": s.fence_margin_m,
+        "nofly_margin_m": s.nofly_margin_m,
+        "grid_angle_deg": plan.grid.angle_deg,
+        "decomposition": plan.decomposition.method,
+        "source": plan.field.source if plan.field else None,
+        "frame": {"proj": "aeqd", "lon0": plan.local.frame.lon0, "lat0": plan.local.frame.lat0},
+        "subregions": [{"id": r.id, **_rect_entry(plan, r.rect)}
+                       for r in plan.decomposition.subregions],
+        "small_subregions": list(plan.decomposition.small),
+        "safety_zones": [{"pair": list(z.pair), "host": z.host, **_rect_entry(plan, z.rect)}
+                         for z in safety_zones(plan)],
+        "waypoints": m.waypoints,
+        "nt": m.nt,
+        "max_transition_steps": m.max_transition_steps,
+        "transition_share": m.transition_share,
+        "path_length_m": m.path_length_m,
+        "free_area_m2": m.free_area_m2,
+        "swath_m": m.swath_m,
+        "coverage_fraction": m.coverage_fraction,
+        "lawnmower_ratio": m.lawnmower_ratio,
+        "evenness_cv": m.evenness_cv,
+        "violations": 0,
+        "gate": {"legs": plan.gate.legs,
+                 "min_fence_clearance_m": _finite(plan.gate.min_fence_clearance_m),
+                 "min_nofly_clearance_m": _finite(plan.gate.min_nofly_clearance_m)},
+        "timings_s": plan.timings_s,
+    }
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def path_geojson(plan: Plan) -> dict:
+    """The path (LineString, lon/lat), sub-regions and safety zones (Polygons) for any GIS."""
+    features = [{
+        "type": "Feature",
+        "properties": {"kind": "path", "waypoints": plan.metrics.waypoints,
+                       "length_m": plan.metrics.path_length_m, "seed": str(plan.seed)},
+        "geometry": {"type": "LineString", "coordinates": np.round(plan.lonlat, 8).tolist()},
+    }]
+    for r in plan.decomposition.subregions:
+        features.append(_polygon_feature(rect_lonlat(plan, r.rect), {"kind": "subregion",
+                                                                     "id": r.id}))
+    for k, z in enumerate(safety_zones(plan)):
+        features.append(_polygon_feature(rect_lonlat(plan, z.rect), {
+            "kind": "safety_zone", "id": k, "pair": list(z.pair), "host": z.host}))
+    return {"type": "FeatureCollection", "features": features}
+
+
+def _polygon_feature(polygon: shapely.Polygon, properties: dict) -> dict:
+    geometry = mapping(shapely.set_precision(polygon, 1e-8))
+    return {"type": "Feature", "properties": properties, "geometry": geometry}
+
+
+def write_json(path: Path, content: dict) -> None:
+    """JSON with NaN refused (it is not JSON), UTF-8, trailing newline."""
+    path.write_text(json.dumps(content, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def write_core(plan: Plan, folder: Path) -> None:
+    """path.geojson and report.json."""
+    write_json(folder / "path.geojson", path_geojson(plan))
+    write_json(folder / "report.json", report(plan))
+
+
+def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (write_core,)) -> Path:
+    """Run every writer into a temporary folder, then move it to ``out_dir`` in one rename."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "report.json").exists():
+        raise OutputError(f"{out_dir}: folder exists and is not a chaosmission output; "
+                          "choose an empty or new --out folder")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        for write in writers:
+            write(plan, staging)
+        _swap_in(staging, out_dir)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return out_dir
+
+
+def _swap_in(staging: Path, out_dir: Path) -> None:
+    if not out_dir.exists():
+        staging.rename(out_dir)
+        return
+    old = out_dir.with_name(f".{out_dir.name}.old")
+    shutil.rmtree(old, ignore_errors=True)
+    out_dir.rename(old)
+    staging.rename(out_dir)
+    shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,134 @@
+"""One field, from file to a safe chaotic path: the stages chained, each one timed.
+
+load_field -> project_field -> rasterize -> decompose -> cover -> safety gate -> metrics.
+Every stage takes and returns small typed values, so a reader can follow one field
+through; this module only wires them together and records the seed, so that a patrol
+nobody can guess is still one its operator can replay.
+"""
+
+from __future__ import annotations
+
+import secrets
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TypeVar
+
+import numpy as np
+
+from chaosmission.chaos import DEFAULT_K
+from chaosmission.coverage import CoveragePath, cover
+from chaosmission.decomposition import Decomposition, decompose
+from chaosmission.errors import PlanningError
+from chaosmission.field import Field, load_field
+from chaosmission.grid import Grid, rasterize
+from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
+from chaosmission.projection import LocalField, project_field
+from chaosmission.safety import GateResult, check_path
+
+T = TypeVar("T")
+
+# Defaults, and why:
+# - 5 m from the fence: GNSS error (~1-3 m without RTK) plus path-tracking error in wind.
+# - 10 m from no-fly zones: the same errors plus room for a vehicle's own geofence action
+#   to trigger before a breach; a no-fly zone is where harm is done, so its margin is wider.
+# - 1 m cells: finer than any margin, coarse enough for a 3 km field (9 M cells).
+DEFAULT_FENCE_MARGIN_M = 5.0
+DEFAULT_NOFLY_MARGIN_M = 10.0
+DEFAULT_RESOLUTION_M = 1.0
+DEFAULT_N1 = 420
+
+
+@dataclass(frozen=True)
+class PlanSettings:
+    """Every planning choice; ``seed`` None draws 128 bits from the OS's secure source."""
+
+    k: float = DEFAULT_K
+    n1: int = DEFAULT_N1
+    loops: int = 1
+    order: str = "cw"
+    resolution_m: float = DEFAULT_RESOLUTION_M
+    fence_margin_m: float = DEFAULT_FENCE_MARGIN_M
+    nofly_margin_m: float = DEFAULT_NOFLY_MARGIN_M
+    swath_m: float = DEFAULT_SWATH_M
+    grid_angle: float | str = "auto"
+    decomposition: str = "best"
+    seed: int | None = None
+    start_xy: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A planned patrol: every stage's output, the safe path in local metres and lon/lat."""
+
+    settings: PlanSettings
+    seed: int
+    field: Field | None
+    local: LocalField
+    grid: Grid
+    decomposition: Decomposition
+    path: CoveragePath
+    xy: np.ndarray
+    lonlat: np.ndarray
+    metrics: Metrics
+    gate: GateResult
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
+    start = time.perf_counter()
+    result = stage()
+    timings[name] = time.perf_counter() - start
+    return result
+
+
+def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None) -> Plan:
+    """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`."""
+    settings = settings or PlanSettings()
+    timings: dict[str, float] = {}
+    field_in = _timed(timings, "load", lambda: load_field(source)) if isinstance(
+        source, str) else source
+    if isinstance(field_in, Field):
+        local = _timed(timings, "project", lambda: project_field(
+            field_in.geofence, field_in.nofly, field_in.home))
+        user_field: Field | None = field_in
+    else:
+        local, user_field = field_in, None
+    grid = _timed(timings, "rasterize", lambda: rasterize(
+        local, settings.resolution_m, settings.fence_margin_m, settings.nofly_margin_m,
+        settings.grid_angle))
+    parts = _timed(timings, "decompose", lambda: decompose(
+        grid, min_side_m=settings.swath_m, method=settings.decomposition))
+    seed = settings.seed if settings.seed is not None else secrets.randbits(128)
+    rng = np.random.default_rng(seed)
+    start = _start_point(parts, local, settings, rng)
+    path = _timed(timings, "cover", lambda: cover(
+        parts, start, settings.n1, settings.loops, settings.order, rng, settings.k))
+    xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
+    gate = _timed(timings, "safety_gate", lambda: check_path(
+        xy, local, settings.fence_margin_m, settings.nofly_margin_m))
+    metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m))
+    lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
+    return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
+                gate, timings)
+
+
+def _start_point(parts: Decomposition, local: LocalField, settings: PlanSettings,
+                 rng: np.random.Generator) -> tuple[float, float]:
+    """The paper's (x0, y0) in the grid frame: given, else home, else uniform in the free area."""
+    given = settings.start_xy or local.home
+    if given is not None:
+        u, v = parts.grid.to_grid_frame(np.array(given[0]), np.array(given[1]))
+        try:
+            parts.region_of(float(u), float(v))
+        except KeyError:
+            what = "start point" if settings.start_xy else "home"
+            raise PlanningError(
+                f"{what} ({given[0]:.1f}, {given[1]:.1f}) m is not in the free area once the "
+                f"fence margin ({settings.fence_margin_m:g} m) and no-fly margin "
+                f"({settings.nofly_margin_m:g} m) are applied"
+            ) from None
+        return float(u), float(v)
+    areas = np.array([r.rect.area for r in parts.subregions])
+    region = parts.subregions[int(rng.choice(len(areas), p=areas / areas.sum()))].rect
+    return (float(rng.uniform(region.u0, region.u1)), float(rng.uniform(region.v0, region.v1)))
