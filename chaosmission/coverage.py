@@ -119,7 +119,7 @@ def _join(graph: csr_matrix, stops: list[int]) -> list[int]:
     walk = [stops[0]]
     for a, b in zip(stops, stops[1:] + stops[:1], strict=True):
         walk.extend(_hop_path(graph, a, b)[1:])
-    return walk[:-1]
+    return walk[:-1] if len(walk) > 1 else walk  # the walk's end is its start
 
 
 def _hop_path(graph: csr_matrix, a: int, b: int) -> list[int]:

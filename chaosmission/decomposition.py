@@ -125,9 +125,13 @@ class Decomposition:
     def region_of(self, u: float, v: float) -> int:
         """The id of the sub-region containing grid-frame point (u, v)."""
         g = self.grid
-        i = int(np.clip((u - g.origin_u) // g.resolution_m, 0, g.shape[1] - 1))
-        j = int(np.clip((v - g.origin_v) // g.resolution_m, 0, g.shape[0] - 1))
-        label = int(self.labels[j, i])
+        i = int(np.floor((u - g.origin_u) / g.resolution_m))
+        j = int(np.floor((v - g.origin_v) / g.resolution_m))
+        rows, cols = g.shape
+        # A point on the far edge of the grid belongs to the last cell.
+        i = cols - 1 if i == cols and u <= g.origin_u + cols * g.resolution_m else i
+        j = rows - 1 if j == rows and v <= g.origin_v + rows * g.resolution_m else j
+        label = int(self.labels[j, i]) if 0 <= i < cols and 0 <= j < rows else -1
         if label < 0:
             raise KeyError(f"point ({u:.2f}, {v:.2f}) is not in any sub-region")
         return label

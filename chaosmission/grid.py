@@ -31,9 +31,9 @@ from shapely.geometry.base import BaseGeometry
 from chaosmission.errors import PlanningError
 from chaosmission.projection import LocalField
 
-# Coordinates within this distance of a grid line are taken to lie on it, so that round-off
-# in the projection (1e-9 m) does not block a whole row or column of cells. It is half the
-# safety gate's tolerance, so the gate still sees every snapped cell as safe.
+# Blocked shapes within this distance of a grid line are taken to end on it, so that
+# round-off in the projection (1e-9 m) does not block a whole row or column of cells. It
+# is half the safety gate's tolerance, so the gate still sees every snapped cell as safe.
 SNAP_M = 0.5e-6
 # Buffering replaces arcs by chords; growing a margin by 1 % more than asked keeps the
 # rasterized margin conservative for the default 8 segments per quarter circle (chord
@@ -150,19 +150,16 @@ def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
                 rows: int, cols: int) -> np.ndarray:
     """Mark cells whose interior misses the blocked set (difference array per row strip)."""
     frame_box = shapely.box(u0 - r, v0 - r, u0 + (cols + 1) * r, v0 + (rows + 1) * r)
-    blocked = frame_box.difference(region)
+    # Shrinking the blocked set by the snap tolerance removes round-off slivers along grid
+    # lines (which would otherwise join into one piece spanning a whole row).
+    blocked = frame_box.difference(region).buffer(-SNAP_M, join_style="mitre")
     row_v = v0 + np.arange(rows) * r
     strips = shapely.box(u0 - r, row_v, u0 + (cols + 1) * r, row_v + r)
     pieces, row = shapely.get_parts(shapely.intersection(blocked, strips), return_index=True)
-    bounds = shapely.bounds(pieces).reshape(-1, 4)
-    # Pieces thinner than the snap tolerance are round-off slivers along a grid line.
-    real = ((bounds[:, 2] - bounds[:, 0]) > SNAP_M) & ((bounds[:, 3] - bounds[:, 1]) > SNAP_M)
-    bounds, row = bounds[real], row[real]
-    snap = SNAP_M / r
-    first = np.floor((bounds[:, 0] - u0) / r + snap).astype(np.int64)
-    last = np.ceil((bounds[:, 2] - u0) / r - snap).astype(np.int64)
-    first = np.clip(first, 0, cols)
-    last = np.clip(last, 0, cols)
+    solid = shapely.area(pieces) > 0
+    bounds, row = shapely.bounds(pieces[solid]).reshape(-1, 4), row[solid]
+    first = np.clip(np.floor((bounds[:, 0] - u0) / r).astype(np.int64), 0, cols)
+    last = np.clip(np.ceil((bounds[:, 2] - u0) / r).astype(np.int64), 0, cols)
     marks = np.zeros((rows, cols + 1), dtype=np.int32)
     np.add.at(marks, (row, first), 1)
     np.add.at(marks, (row, last), -1)

@@ -3,8 +3,9 @@
 * coverage: a free cell counts as covered when its centre lies within swath/2 of the
   path. The path is sampled densely; a distance transform of the cells holding samples
   settles every cell that is clearly in or out, and only the cells near the swath's edge
-  are measured exactly against the samples with a k-d tree (sample spacing makes that
-  error below a millimetre).
+  are measured against the samples with a k-d tree; the sample spacing keeps that error
+  below ``EDGE_ERROR_M`` (1 mm): only a cell within 1 mm of the swath's edge may be
+  counted out when it is in.
 * evenness: the coefficient of variation of visit counts. A visit is one leg passing
   through a cell; counts are taken on swath-sized cells (a leg sweeps a strip one swath
   wide, so finer cells would count the same pass several times), over those whose
@@ -25,6 +26,7 @@ from chaosmission.coverage import TRANSITION, CoveragePath
 from chaosmission.grid import Grid
 
 DEFAULT_SWATH_M = 10.0
+EDGE_ERROR_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,9 @@ def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     """Boolean (rows, columns) mask of free cells whose centre is within swath/2 of the path."""
     radius = swath_m / 2.0
     r = grid.resolution_m
-    spacing = min(r, radius) / 4.0
+    # A cell centre at distance d from a leg is at most sqrt(d^2 + (s/2)^2) from the nearest
+    # sample, s the spacing: at d = radius that overestimates by s^2 / (8 radius) <= 1 mm.
+    spacing = min(r / 2.0, math.sqrt(8.0 * EDGE_ERROR_M * radius))
     samples, _ = sample_polyline(uv, spacing)
     rows, cols = grid.shape
     i = np.clip(((samples[:, 0] - grid.origin_u) // r).astype(np.int64), 0, cols - 1)

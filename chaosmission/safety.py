@@ -9,7 +9,8 @@ exact distances (no buffered, chord-approximated shapes). A leg is a violation w
 * any part of it lies outside the geofence, or it comes closer than ``fence_margin_m`` to
   the fence's boundary, or
 * it comes closer than ``nofly_margin_m`` to a no-fly zone; with a margin of 0, when it
-  runs through a zone's interior (touching an edge is allowed, as in the paper's case).
+  reaches more than the tolerance into a zone's interior (running along an edge is
+  allowed, as in the paper's case).
 
 A tolerance of ``TOLERANCE_M`` (1 micrometre) absorbs floating-point round-off of the
 projection and grid rotation; it is far below any position a vehicle can hold. A
@@ -70,7 +71,7 @@ def check_path(points_xy: np.ndarray, local: LocalField, fence_margin_m: float,
         if nofly_margin_m > 0:
             bad = clear < nofly_margin_m - TOLERANCE_M
         else:
-            bad = shapely.length(shapely.intersection(segs, zone)) > TOLERANCE_M
+            bad = shapely.intersects(segs, zone.buffer(-TOLERANCE_M, join_style="mitre"))
         _raise_first(bad, f"enters no-fly zone {index}" + (
             f" or its {nofly_margin_m:g} m margin" if nofly_margin_m > 0 else ""),
             segs, clear, describe)

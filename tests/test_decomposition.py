@@ -1,0 +1,98 @@
+"""Decomposition: a partition of the free cells into rectangles, with its adjacency graph."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from chaosmission.decomposition import (
+    candidate_partitions,
+    chain_equal_runs,
+    decompose,
+    greedy_sweep,
+    merge_rectangular_unions,
+)
+from chaosmission.errors import PlanningError
+from chaosmission.grid import rasterize
+from tests.conftest import random_fields
+
+
+def assert_partition(free: np.ndarray, boxes) -> None:
+    """Every free cell in exactly one rectangle, no blocked cell in any."""
+    count = np.zeros(free.shape, dtype=int)
+    for i0, j0, i1, j1 in boxes:
+        assert i1 > i0 and j1 > j0
+        count[j0:j1, i0:i1] += 1
+    np.testing.assert_array_equal(count, free.astype(int))
+
+
+def random_mask(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.random((12, 15)) < rng.uniform(0.3, 0.95)
+
+
+masks = st.integers(0, 2**32 - 1).map(random_mask)
+
+
+@settings(max_examples=100, deadline=None)
+@given(masks)
+def test_every_candidate_partitions_random_masks_exactly(free):
+    for boxes in candidate_partitions(free).values():
+        assert_partition(free, boxes)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_fields(size=150.0))
+def test_random_fields_partition_exactly_with_a_consistent_adjacency(field):
+    try:
+        grid = rasterize(field, 2.0, 0.0, 0.0, "auto")
+    except PlanningError:
+        return
+    parts = decompose(grid)
+    assert_partition(grid.free, [(r.i0, r.j0, r.i1, r.j1) for r in parts.subregions])
+    labels = parts.labels
+    # Neighbours in the graph are exactly the pairs of cells touching across an edge.
+    touching = set()
+    for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1, :], labels[1:, :])):
+        keep = (a >= 0) & (b >= 0) & (a != b)
+        touching |= {(min(x, y), max(x, y)) for x, y in zip(a[keep], b[keep], strict=True)}
+    assert touching == set(parts.portals)
+    for portal in parts.portals.values():
+        assert portal.length >= grid.resolution_m
+
+
+def test_paper_merge_chains_only_identical_runs():
+    free = np.ones((4, 5), dtype=bool)
+    free[2, 4] = False
+    boxes = chain_equal_runs(free)
+    assert sorted(boxes) == [(0, 0, 5, 2), (0, 2, 4, 3), (0, 3, 5, 4)]
+
+
+def test_greedy_sweep_keeps_a_big_rectangle_growing_through_a_staircase():
+    free = np.ones((6, 6), dtype=bool)
+    for j in range(6):
+        free[j, 5 - j:] = False  # a staircase on the right
+    boxes = merge_rectangular_unions(greedy_sweep(free))
+    assert_partition(free, boxes)
+    assert len(boxes) <= len(chain_equal_runs(free))
+
+
+def test_union_merge_joins_stacked_and_side_by_side_rectangles():
+    boxes = [(0, 0, 2, 1), (0, 1, 2, 3), (2, 0, 4, 3)]
+    assert merge_rectangular_unions(boxes) == [(0, 0, 4, 3)]
+
+
+@pytest.mark.parametrize("method", ["paper", "greedy_rows", "left_right"])
+def test_methods_can_be_chosen(paper_field, method):
+    grid = rasterize(paper_field, 1.0, 0.0, 0.0, 0.0)
+    parts = decompose(grid, method=method)
+    assert parts.method == ("top_bottom" if method == "paper" else method)
+    assert len(parts.subregions) == 4
+
+
+def test_small_subregions_are_reported(paper_field):
+    grid = rasterize(paper_field, 1.0, 0.0, 0.0, 0.0)
+    assert decompose(grid, min_side_m=35.0).small != ()
+    assert decompose(grid, min_side_m=30.0).small == ()

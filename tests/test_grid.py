@@ -1,0 +1,69 @@
+"""Rasterization: an exact inner approximation, aligned with the field when asked."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+
+from chaosmission.errors import PlanningError
+from chaosmission.grid import auto_grid_angle, free_region, rasterize
+from chaosmission.projection import LocalField
+from tests.conftest import PAPER_FRAME, random_fields, rotated_rectangle
+
+
+def cell_boxes(grid, mask):
+    j, i = np.nonzero(mask)
+    r = grid.resolution_m
+    u0, v0 = grid.origin_u + i * r, grid.origin_v + j * r
+    return shapely.box(u0, v0, u0 + r, v0 + r)
+
+
+@pytest.mark.parametrize("angle", [0.0, 17.0, 33.5, -40.0, 90.0])
+def test_rotated_rectangle_field_gives_one_rectangle_of_cells(angle):
+    field = LocalField(PAPER_FRAME, rotated_rectangle(120, 50, angle), (), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, "auto")
+    assert grid.free.sum() == 120 * 50
+    assert grid.free.all()
+    assert auto_grid_angle(field.geofence) == pytest.approx(((angle + 45) % 90) - 45, abs=1e-9)
+
+
+def test_margins_shrink_the_fence_and_grow_the_zones():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (shapely.box(40, 40, 60, 60),),
+                       None)
+    grid = rasterize(field, 1.0, 5.0, 10.0, 0.0)
+    boxes = cell_boxes(grid, grid.free)
+    uv = shapely.get_coordinates(boxes)
+    x, y = grid.to_local(uv[:, 0], uv[:, 1])
+    assert x.min() >= 5 - 1e-9 and x.max() <= 95 + 1e-9
+    assert shapely.distance(shapely.points(x, y), field.nofly[0]).min() >= 10 - 1e-9
+
+
+def test_fixed_angle_is_used_as_given():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), None)
+    assert rasterize(field, 2.0, 0.0, 0.0, 30.0).angle_deg == 30.0
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(random_fields(size=120.0))
+def test_free_cells_are_exactly_the_cells_inside_the_free_region(field):
+    try:
+        grid = rasterize(field, 2.0, 0.0, 0.0, "auto")
+    except PlanningError:
+        return
+    region = grid.free_region
+    free = cell_boxes(grid, grid.free)
+    # Inner: every free cell lies in the free region (up to round-off).
+    assert shapely.covered_by(free, region.buffer(1e-6)).all()
+    # Exact: every blocked cell inside the grid really meets the blocked set's interior.
+    blocked = cell_boxes(grid, ~grid.free)
+    assert (shapely.area(shapely.difference(blocked, region)) > 1e-9).all()
+
+
+def test_negative_margin_and_empty_field_are_errors():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 10, 10), (), None)
+    with pytest.raises(PlanningError, match="negative"):
+        free_region(field, -1.0, 0.0)
+    with pytest.raises(PlanningError, match="no free area"):
+        rasterize(field, 1.0, 6.0, 0.0)

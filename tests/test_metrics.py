@@ -1,0 +1,63 @@
+"""Coverage metrics against brute force, and the lawnmower yardstick."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from chaosmission.coverage import COVERAGE, CoveragePath
+from chaosmission.grid import rasterize
+from chaosmission.metrics import covered_cells, measure, sample_polyline
+from chaosmission.projection import LocalField
+from tests.conftest import PAPER_FRAME
+
+FIELD = LocalField(PAPER_FRAME, shapely.box(0, 0, 60, 40), (shapely.box(20, 10, 30, 30),), None)
+
+
+def brute_force(grid, uv, swath):
+    cu, cv = grid.cell_centres()
+    line = shapely.LineString(uv)
+    dist = shapely.distance(shapely.points(cu.ravel(), cv.ravel()), line).reshape(cu.shape)
+    return (dist <= swath / 2) & grid.free
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 60), st.floats(0, 40)), min_size=2, max_size=12),
+       st.floats(1.0, 12.0))
+def test_coverage_matches_brute_force_distance(points, swath):
+    grid = rasterize(FIELD, 1.0, 0.0, 0.0, 0.0)
+    uv = np.array(points)
+    got = covered_cells(grid, uv, swath)
+    want = brute_force(grid, uv, swath)
+    # Cells within a millimetre of the swath's edge may go either way.
+    cu, cv = grid.cell_centres()
+    dist = shapely.distance(shapely.points(cu.ravel(), cv.ravel()),
+                            shapely.LineString(uv)).reshape(cu.shape)
+    edge = np.abs(dist - swath / 2) < 1.1e-3
+    assert np.array_equal(got & ~edge, want & ~edge)
+
+
+def test_lawnmower_path_has_ratio_near_one_and_full_coverage():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
+    swath = 10.0
+    rows = np.arange(5, 100, swath)
+    uv = np.array([p for k, v in enumerate(rows)
+                   for p in (((0, v), (100, v)) if k % 2 == 0 else ((100, v), (0, v)))], float)
+    path = CoveragePath(uv, np.full(len(uv), COVERAGE), np.zeros(len(uv), int),
+                        np.zeros(len(uv), int), ())
+    m = measure(grid, path, swath)
+    assert m.coverage_fraction == 1.0
+    assert m.lawnmower_ratio == pytest.approx(1.0 + 90 / 1000, abs=1e-9)
+    assert m.evenness_cv < 0.35  # only the turns at both ends visit a cell twice
+
+
+def test_samples_include_every_vertex_and_respect_spacing():
+    uv = np.array([[0, 0], [10, 0], [10, 5]], float)
+    samples, leg = sample_polyline(uv, 1.0)
+    assert {tuple(p) for p in uv} <= {tuple(p) for p in samples}
+    assert np.hypot(*np.diff(samples, axis=0).T).max() <= 1.0 + 1e-12
+    assert set(leg.tolist()) == {0, 1}

@@ -1,0 +1,74 @@
+"""The safety gate, and the planner's construction checked by it on random fields."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from chaosmission.coverage import COVERAGE
+from chaosmission.errors import PlanningError, SafetyViolation
+from chaosmission.pipeline import PlanSettings, plan_field
+from chaosmission.projection import LocalField
+from chaosmission.safety import check_path
+from tests.conftest import PAPER_FIELD, PAPER_FRAME, random_fields
+
+
+def test_a_leg_through_the_obstacle_is_a_violation():
+    with pytest.raises(SafetyViolation, match="leg 1 .* enters no-fly zone 0"):
+        check_path(np.array([[10, 10], [20, 20], [80, 80]]), PAPER_FIELD, 0.0, 0.0)
+
+
+def test_a_leg_along_the_obstacle_edge_is_allowed_with_margin_zero():
+    result = check_path(np.array([[30, 10], [30, 90], [10, 70], [90, 70]]), PAPER_FIELD, 0.0, 0.0)
+    assert result.legs == 3
+    assert result.min_nofly_clearance_m == 0.0
+
+
+def test_a_leg_leaving_the_fence_is_a_violation():
+    with pytest.raises(SafetyViolation, match="leaves the geofence"):
+        check_path(np.array([[10, 10], [-5, 50]]), PAPER_FIELD, 0.0, 0.0)
+
+
+def test_margins_are_exact_distances():
+    ok = np.array([[5, 5], [5, 95]])
+    assert check_path(ok, PAPER_FIELD, 5.0, 0.0).min_fence_clearance_m == pytest.approx(5.0)
+    with pytest.raises(SafetyViolation, match="5 m margin"):
+        check_path(ok - [0.01, 0], PAPER_FIELD, 5.0, 0.0)
+    with pytest.raises(SafetyViolation, match="10 m margin"):
+        check_path(np.array([[21, 10], [21, 90]]), PAPER_FIELD, 0.0, 10.0)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(field=random_fields(size=160.0), seed=st.integers(0, 2**64 - 1),
+       fence_margin=st.sampled_from([0.0, 2.0, 5.0]), nofly_margin=st.sampled_from([0.0, 3.0]),
+       order=st.sampled_from(["cw", "ccw", "random"]))
+def test_random_fields_give_safe_paths_visiting_every_subregion(field, seed, fence_margin,
+                                                                nofly_margin, order):
+    try:
+        plan = plan_field(field, PlanSettings(
+            n1=60, loops=2, order=order, seed=seed, resolution_m=2.0,
+            fence_margin_m=fence_margin, nofly_margin_m=nofly_margin))
+    except PlanningError:
+        return  # disconnected or empty free space: refused, not flown
+    # plan_field ran the gate; run it again on the returned lon/lat path, reprojected.
+    x, y = field.frame.to_local(plan.lonlat[:, 0], plan.lonlat[:, 1])
+    check_path(np.column_stack([x, y]), field, fence_margin, nofly_margin)
+    visited = set(plan.path.region[plan.path.kind == COVERAGE].tolist())
+    assert visited == {r.id for r in plan.decomposition.subregions}
+    assert plan.path.max_transition_steps <= 2
+
+
+def test_disconnected_free_space_is_refused():
+    wall = shapely.box(48, -1, 52, 101)
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (wall,), None)
+    with pytest.raises(PlanningError, match="2 disconnected pieces"):
+        plan_field(field, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0))
+
+
+def test_home_outside_the_free_area_is_refused():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), (1.0, 1.0))
+    with pytest.raises(PlanningError, match="home .* not in the free area"):
+        plan_field(field, PlanSettings(seed=1, fence_margin_m=5.0))
