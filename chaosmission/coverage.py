@@ -11,24 +11,106 @@ Sub-regions passed through on the way between two chosen ones get transition ste
 The covering procedure spends N1 iterations per loop, split in proportion to sub-region
 area (largest remainder, each at least 1), at each sub-region's first visit in a loop;
 after the last sub-region the walk returns to the start sub-region, which ends the loop.
+How the waypoints inside a rectangle are chosen is a :class:`CoveragePolicy`: the paper's
+(:class:`PaperPolicy`) or the default guided one (:mod:`chaosmission.guided`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from chaosmission.chaos import DEFAULT_K, orbit
-from chaosmission.decomposition import Decomposition
+from chaosmission.chaos import DEFAULT_K, iterate, orbit
+from chaosmission.decomposition import Decomposition, Rect, SubRegion
 from chaosmission.errors import PlanningError
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
 ORDERS = ("cw", "ccw", "random")
-START, COVERAGE, TRANSITION = 0, 1, 2
+START, COVERAGE, TRANSITION, PERIMETER, COMPLETION = 0, 1, 2, 3, 4
+Point = tuple[float, float]
+
+
+class CoveragePolicy(Protocol):
+    """How waypoints are chosen inside a rectangle; the procedure around it is the paper's.
+
+    Every point a policy returns lies in the rectangle it was given, so the safety
+    argument of :mod:`chaosmission.transitions` holds for every policy.
+    """
+
+    def begin(self, start: Point) -> None:
+        """The path starts at ``start``."""
+
+    def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
+        """Waypoints flown on the first visit of ``rect``, before its iterations."""
+
+    def cover(self, rect: Rect, point: Point, n: int) -> np.ndarray:
+        """Up to ``n`` waypoints covering ``rect``, from the current ``point``."""
+
+    def step(self, rect: Rect, point: Point) -> Point:
+        """One transition step into ``rect``."""
+
+    def done(self) -> bool:
+        """True once the patrol has reached its goal (e.g. a coverage level)."""
+
+    def progress(self) -> float:
+        """Covered share of the free cells so far (0 when the policy does not track it)."""
+
+    def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int] | None:
+        """The targets worth visiting in the next loop, or None for the paper's closed walk."""
+
+    def unfinished(self, decomposition: Decomposition) -> list[int]:
+        """Sub-regions that still hold uncovered free cells."""
+
+    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
+        """Waypoints that cover every uncovered free cell of ``region`` (may be empty)."""
+
+
+class PaperPolicy:
+    """The paper's rule: iterate the rectangle from the current point (Eq. 3)."""
+
+    def __init__(self, k: float = DEFAULT_K) -> None:
+        self.k = k
+
+    def begin(self, start: Point) -> None:
+        """Nothing to remember."""
+
+    def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
+        """The paper flies no perimeter."""
+        return np.empty((0, 2))
+
+    def cover(self, rect: Rect, point: Point, n: int) -> np.ndarray:
+        """``n`` iterates of ``rect`` from ``point``."""
+        return orbit(rect, point, n, self.k)
+
+    def step(self, rect: Rect, point: Point) -> Point:
+        """One iterate of ``rect`` from ``point``."""
+        return iterate(rect, point, self.k)
+
+    def done(self) -> bool:
+        """The paper runs its loops to the end."""
+        return False
+
+    def progress(self) -> float:
+        """The paper does not track coverage while planning."""
+        return 0.0
+
+    def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int] | None:
+        """Every loop is the paper's closed connected-path."""
+        return None
+
+    def unfinished(self, decomposition: Decomposition) -> list[int]:
+        """The paper does not track coverage, so nothing is known to be unfinished."""
+        return []
+
+    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
+        """The paper has no completion phase."""
+        return np.empty((0, 2))
 
 
 @dataclass(frozen=True)
@@ -80,22 +162,27 @@ def check_connected(decomposition: Decomposition) -> None:
 
 
 def connected_path(decomposition: Decomposition, start: int, order: str,
-                   rng: np.random.Generator) -> list[int]:
-    """A closed walk from ``start`` visiting every sub-region (``start`` not repeated)."""
+                   rng: np.random.Generator, targets: Sequence[int] | None = None) -> list[int]:
+    """A closed walk from ``start`` visiting every sub-region of ``targets`` (default: all),
+    passing through others where the graph needs it (``start`` not repeated at the end).
+    """
     if order not in ORDERS:
         raise PlanningError(f"order must be one of {', '.join(ORDERS)}, got {order!r}")
     graph = adjacency_matrix(decomposition)
     n = graph.shape[0]
+    wanted = np.zeros(n, dtype=bool)
+    wanted[list(range(n)) if targets is None else list(targets)] = True
+    wanted[start] = True
     if order == "random":
-        rest = [r for r in rng.permutation(n).tolist() if r != start]
+        rest = [r for r in rng.permutation(n).tolist() if r != start and wanted[r]]
         return _join(graph, [start, *rest])
     angles = _angles(decomposition)
     sign = -1.0 if order == "cw" else 1.0
-    visited = np.zeros(n, dtype=bool)
+    visited = ~wanted
     visited[start] = True
     chosen = [start]
     current = start
-    for _ in range(n - 1):
+    for _ in range(int(wanted.sum()) - 1):
         hops = shortest_path(graph, unweighted=True, indices=current)
         turn = (sign * (angles - angles[current])) % (2 * math.pi)
         candidates = np.flatnonzero(~visited)
@@ -144,40 +231,98 @@ def split_iterations(areas: np.ndarray, n1: int) -> np.ndarray:
     return np.maximum(counts, 1)
 
 
-def cover(decomposition: Decomposition, start_uv: tuple[float, float], n1: int, loops: int,
-          order: str, rng: np.random.Generator, k: float = DEFAULT_K) -> CoveragePath:
-    """Run the covering procedure from ``start_uv`` (grid frame) for ``loops`` loops."""
+def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, order: str,
+          rng: np.random.Generator, policy: CoveragePolicy | None = None,
+          complete: bool = False, targets: Sequence[int] | None = None) -> CoveragePath:
+    """Run the covering procedure from ``start_uv`` (grid frame) for ``loops`` loops.
+
+    N1 is split among the ``targets`` (default: every sub-region, as in the paper); other
+    sub-regions are only passed through. A loop is the paper's closed connected-path, or,
+    when the policy names the sub-regions still worth a visit (``policy.revisit``), an open
+    walk through those from wherever the path is. The loops stop early once
+    ``policy.done()`` or when it names no sub-region to revisit; ``complete`` then walks
+    through every sub-region the policy reports unfinished and
+    covers whatever free cells are left (up to the policy's goal).
+    """
     if loops < 1:
         raise PlanningError(f"loops must be at least 1, got {loops}")
+    policy = policy or PaperPolicy()
     check_connected(decomposition)
     start = decomposition.region_of(*start_uv)
     areas = np.array([r.rect.area for r in decomposition.subregions])
-    budget = split_iterations(areas, n1)
-    builder = _PathBuilder(k)
+    chosen = np.arange(len(areas)) if targets is None else np.array(sorted(targets), dtype=int)
+    budget = np.zeros(len(areas), dtype=np.int64)
+    budget[chosen] = split_iterations(areas[chosen], n1)
+    builder = _PathBuilder(policy)
     builder.add([start_uv], START, start, 0)
-    walk = connected_path(decomposition, start, order, rng)
+    policy.begin(start_uv)
+    walk = connected_path(decomposition, start, order, rng, targets)
+    lapped: set[int] = set()
     for loop in range(loops):
-        if loop > 0 and order == "random":
-            walk = connected_path(decomposition, start, order, rng)
-        seen: set[int] = set()
-        for here, there in zip(walk, walk[1:] + walk[:1], strict=True):
-            if here not in seen:
-                rect = decomposition.subregions[here].rect
-                builder.add(orbit(rect, builder.last, int(budget[here]), k), COVERAGE, here, loop)
-                seen.add(here)
-            if here != there:
-                builder.transit(plan_transition(decomposition, here, there), loop)
+        stops = policy.revisit(decomposition, chosen.tolist())
+        if stops is not None:
+            if not stops:
+                break
+            open_walk = connected_path(decomposition, builder.region, order, rng, stops)
+            legs = zip(open_walk, [*open_walk[1:], None], strict=True)
+        else:
+            if loop > 0 and order == "random":
+                walk = connected_path(decomposition, start, order, rng, targets)
+            legs = zip(walk, walk[1:] + walk[:1], strict=True)
+        _loop(decomposition, legs, budget, lapped, builder, policy, loop)
+        if policy.done():
+            break
+    if complete:
+        gaps = policy.unfinished(decomposition)
+        if gaps:
+            _complete(decomposition,
+                      connected_path(decomposition, builder.region, order, rng, gaps),
+                      builder, policy)
     return builder.build()
+
+
+def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int | None]],
+          budget: np.ndarray, lapped: set[int], builder: _PathBuilder,
+          policy: CoveragePolicy, loop: int) -> None:
+    """One loop: cover each sub-region at its first visit, transit between neighbours."""
+    seen: set[int] = set()
+    for here, there in legs:
+        if here not in seen and budget[here] > 0:
+            rect = decomposition.subregions[here].rect
+            if here not in lapped:
+                builder.add(policy.perimeter(rect, builder.last), PERIMETER, here, loop)
+                lapped.add(here)
+            builder.add(policy.cover(rect, builder.last, int(budget[here])), COVERAGE, here,
+                        loop)
+            seen.add(here)
+        if policy.done():
+            return
+        if there is not None and here != there:
+            builder.transit(plan_transition(decomposition, here, there), loop)
+
+
+def _complete(decomposition: Decomposition, walk: list[int], builder: _PathBuilder,
+              policy: CoveragePolicy) -> None:
+    """Walk ``walk`` (from the current sub-region, not closed), filling every gap."""
+    for a, b in zip(walk, [*walk[1:], None], strict=True):
+        builder.add(policy.complete(decomposition.subregions[a], builder.last), COMPLETION, a, -1)
+        if b is not None and b != a:
+            builder.transit(plan_transition(decomposition, a, b), -1)
 
 
 class _PathBuilder:
     """Collects waypoints chunk by chunk (a list of arrays, stacked once at the end)."""
 
-    def __init__(self, k: float) -> None:
-        self.k = k
+    def __init__(self, policy: CoveragePolicy) -> None:
+        self.policy = policy
         self.chunks: list[np.ndarray] = []
         self.meta: list[tuple[int, int, int, int]] = []
         self.transitions: list[tuple[Transition, int]] = []
+
+    @property
+    def region(self) -> int:
+        """The sub-region the last waypoint lies in."""
+        return self.meta[-1][2]
 
     @property
     def last(self) -> tuple[float, float]:
@@ -191,7 +336,7 @@ class _PathBuilder:
             self.meta.append((len(points), kind, region, loop))
 
     def transit(self, transition: Transition, loop: int) -> None:
-        steps = transition_steps(transition, self.last, self.k)
+        steps = transition_steps(transition, self.last, self.policy.step)
         for step in steps[:-1]:
             self.add([step], TRANSITION, transition.source, loop)
         self.add([steps[-1]], TRANSITION, transition.target, loop)

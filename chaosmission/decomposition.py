@@ -240,12 +240,88 @@ def _merge_pass(boxes: list[Box]) -> list[Box]:
     return [b for b, keep in zip(boxes, alive, strict=True) if keep]
 
 
+def largest_rectangle(mask: np.ndarray) -> Box | None:
+    """The largest-area rectangle of True cells (histogram-stack method, one pass)."""
+    rows, cols = mask.shape
+    heights = np.zeros(cols + 1, dtype=np.int64)
+    best, best_area = None, 0
+    for j in range(rows):
+        heights[:cols] = np.where(mask[j], heights[:cols] + 1, 0)
+        if heights[:cols].max(initial=0) * cols <= best_area:
+            continue
+        stack: list[int] = []
+        h = heights.tolist()
+        for i in range(cols + 1):
+            while stack and h[stack[-1]] >= h[i]:
+                height = h[stack.pop()]
+                left = stack[-1] + 1 if stack else 0
+                if height * (i - left) > best_area:
+                    best_area, best = height * (i - left), (left, j - height + 1, i, j + 1)
+            stack.append(i)
+    return best
+
+
+# Coarse cells for the largest-rectangle search: a block is free when all its cells are.
+MAX_COARSE_CELLS = 20_000
+
+
+def largest_first(free: np.ndarray, min_cells: int) -> list[Box]:
+    """Take the largest free rectangles first, then chain the leftover cells (paper merge).
+
+    The largest-rectangle search runs on coarse blocks (exact: a free block has only free
+    cells) until the largest remaining rectangle has a side shorter than ``min_cells``;
+    each rectangle found is then grown cell by cell while a whole side stays free. What is
+    left is a thin band along the boundary, cut by the paper's run chaining.
+    """
+    rows, cols = free.shape
+    block = max(1, int(np.ceil(np.sqrt(rows * cols / MAX_COARSE_CELLS))))
+    crow, ccol = rows // block, cols // block
+    coarse = free[:crow * block, :ccol * block].reshape(crow, block, ccol, block).all(axis=(1, 3))
+    taken = np.zeros_like(free)
+    boxes: list[Box] = []
+    while True:
+        found = largest_rectangle(coarse)
+        if found is None:
+            break
+        i0, j0, i1, j1 = (v * block for v in found)
+        if min(i1 - i0, j1 - j0) < max(min_cells, 1):
+            break
+        box = _grow((i0, j0, i1, j1), free & ~taken)
+        taken[box[1]:box[3], box[0]:box[2]] = True
+        coarse[found[1]:found[3], found[0]:found[2]] = False
+        coarse &= ~taken[:crow * block, :ccol * block].reshape(
+            crow, block, ccol, block).any(axis=(1, 3))
+        boxes.append(box)
+    rest = free & ~taken
+    leftovers = min((chain_equal_runs(rest), _transpose(chain_equal_runs(rest.T))), key=len)
+    return boxes + merge_rectangular_unions(leftovers)
+
+
+def _grow(box: Box, open_cells: np.ndarray) -> Box:
+    """Grow a free box one row or column at a time while the whole new side is open."""
+    i0, j0, i1, j1 = box
+    rows, cols = open_cells.shape
+    grew = True
+    while grew:
+        grew = False
+        if j1 < rows and open_cells[j1, i0:i1].all():
+            j1, grew = j1 + 1, True
+        if j0 > 0 and open_cells[j0 - 1, i0:i1].all():
+            j0, grew = j0 - 1, True
+        if i1 < cols and open_cells[j0:j1, i1].all():
+            i1, grew = i1 + 1, True
+        if i0 > 0 and open_cells[j0:j1, i0 - 1].all():
+            i0, grew = i0 - 1, True
+    return i0, j0, i1, j1
+
+
 def _transpose(boxes: list[Box]) -> list[Box]:
     return [(j0, i0, j1, i1) for i0, j0, i1, j1 in boxes]
 
 
-def candidate_partitions(free: np.ndarray) -> dict[str, list[Box]]:
-    """Every partition considered, by name: the paper's four directions and the greedy sweeps."""
+def candidate_partitions(free: np.ndarray, min_cells: int = 1) -> dict[str, list[Box]]:
+    """Every partition considered, by name: the paper's four directions, the greedy sweeps
+    and largest-first (whose big rectangles have sides of at least ``min_cells``)."""
     rows = chain_equal_runs(free)
     cols = _transpose(chain_equal_runs(free.T))
     return {
@@ -255,24 +331,39 @@ def candidate_partitions(free: np.ndarray) -> dict[str, list[Box]]:
         "right_left": sorted(cols, key=lambda b: (-b[2], -b[3])),
         "greedy_rows": merge_rectangular_unions(greedy_sweep(free)),
         "greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
+        "largest_first": largest_first(free, min_cells),
     }
 
 
 def decompose(grid: Grid, min_side_m: float = 0.0, method: str = "best") -> Decomposition:
     """Partition the free cells into sub-regions and build their adjacency graph.
 
-    ``method`` is "best" (fewest sub-regions over all candidates, the paper's on a tie),
-    "paper" (fewest over the paper's four directions) or a candidate's name. Sub-regions
-    with a side shorter than ``min_side_m`` are reported in ``small``.
+    ``method`` is "paper" (fewest sub-regions over the paper's four directions), "best" or
+    a candidate's name. "best" keeps the candidate that puts the largest share of the free
+    area into sub-regions with both sides at least ``min_side_m`` (room for a useful
+    pattern), then the fewest sub-regions, the paper's on a tie: on a field with slanted
+    edges the paper's merge cuts everything into one-row strips, which no chaotic pattern
+    covers well. Sub-regions with a side shorter than ``min_side_m`` are reported in
+    ``small``.
     """
-    candidates = candidate_partitions(grid.free)
-    if method in ("best", "paper"):
-        names = [n for n in candidates if method == "best" or n in PAPER_DIRECTIONS]
-        method = min(names, key=lambda n: len(candidates[n]))
+    min_cells = max(1, int(np.ceil(min_side_m / grid.resolution_m - 1e-9)))
+    candidates = candidate_partitions(grid.free, min_cells)
+    if method == "paper":
+        method = min(PAPER_DIRECTIONS, key=lambda n: len(candidates[n]))
+    elif method == "best":
+        method = min(candidates, key=lambda n: (-round(_roomy_share(candidates[n], min_cells), 3),
+                                                len(candidates[n])))
     boxes = candidates[method]
     regions = tuple(_subregion(k, box, grid) for k, box in enumerate(boxes))
     small = tuple(r.id for r in regions if min(r.rect.width, r.rect.height) < min_side_m)
     return Decomposition(grid, regions, find_portals(regions, grid), method, small)
+
+
+def _roomy_share(boxes: list[Box], min_cells: int) -> float:
+    """Share of the cells in boxes whose both sides have at least ``min_cells`` cells."""
+    sizes = np.array([(i1 - i0, j1 - j0) for i0, j0, i1, j1 in boxes]).reshape(-1, 2)
+    area = sizes.prod(axis=1)
+    return float(area[sizes.min(axis=1) >= min_cells].sum() / max(area.sum(), 1))
 
 
 def _subregion(k: int, box: Box, grid: Grid) -> SubRegion:

@@ -30,3 +30,57 @@ class SafetyViolation(ChaosmissionError):
     """A path segment leaves the geofence or enters a no-fly zone (with margins)."""
 
     exit_code = 3
+
+
+class VehicleLinkError(ChaosmissionError):
+    """Base of the errors raised while talking to a vehicle (upload, read-back, flight)."""
+
+    exit_code = 10
+
+
+class ConnectionFailed(VehicleLinkError):
+    """The connection URL could not be opened (bad URL, port in use, no serial device)."""
+
+    exit_code = 11
+
+
+class NoVehicle(VehicleLinkError):
+    """No autopilot was heard on the connection within the connect timeout."""
+
+    exit_code = 12
+
+
+class VehicleMismatch(VehicleLinkError):
+    """The vehicle cannot take this bundle as it is (other firmware, too many items)."""
+
+    exit_code = 13
+
+
+class MissionRejected(VehicleLinkError):
+    """The vehicle refused a transfer; the message names its MAV_MISSION_RESULT."""
+
+    exit_code = 14
+
+
+class LinkTimeout(VehicleLinkError):
+    """The vehicle still sends heartbeats but stopped answering the mission protocol."""
+
+    exit_code = 15
+
+
+class LinkLost(VehicleLinkError):
+    """The vehicle's heartbeats stopped during a transfer or flight."""
+
+    exit_code = 16
+
+
+class ReadbackMismatch(VehicleLinkError):
+    """What the vehicle reports holding differs from what was uploaded."""
+
+    exit_code = 17
+
+
+class FlightFailed(VehicleLinkError):
+    """The demo flight could not be armed, started or followed to its end."""
+
+    exit_code = 18

@@ -24,9 +24,11 @@ from scipy.spatial import cKDTree
 
 from chaosmission.coverage import TRANSITION, CoveragePath
 from chaosmission.grid import Grid
+from chaosmission.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
 EDGE_ERROR_M = 1e-3
+LEG_BATCH = 4096
 
 
 @dataclass(frozen=True)
@@ -133,3 +135,33 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float) -> Metrics:
         max_transition_steps=path.max_transition_steps,
         transition_share=float(leg_lengths[in_transition].sum() / length) if length else 0.0,
     )
+
+
+def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
+    """Per free cell, the index of the first leg whose swath covers its centre (-1: never).
+
+    Returns a (rows, columns) array; blocked cells are -1 too.
+    """
+    first = np.full(grid.shape, np.iinfo(np.int64).max, dtype=np.int64)
+    uv = np.asarray(uv, float)
+    if len(uv) >= 2:
+        for lo in range(0, len(uv) - 1, LEG_BATCH):
+            hi = min(lo + LEG_BATCH, len(uv) - 1)
+            leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
+            np.minimum.at(first, (row, col), leg + lo)
+    first[(first == np.iinfo(np.int64).max) | ~grid.free] = -1
+    return first
+
+
+def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
+                        levels: tuple[float, ...]) -> list[float]:
+    """Path length at which the covered share of free cells first reaches each level (nan
+    where it never does)."""
+    first = first_cover_leg(grid, uv, swath_m)[grid.free]
+    ends = np.cumsum(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T))
+    legs = np.sort(first[first >= 0])
+    out = []
+    for level in levels:
+        needed = math.ceil(level * len(first))
+        out.append(float(ends[legs[needed - 1]]) if 0 < needed <= len(legs) else math.nan)
+    return out

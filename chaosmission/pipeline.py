@@ -17,11 +17,12 @@ from typing import TypeVar
 import numpy as np
 
 from chaosmission.chaos import DEFAULT_K
-from chaosmission.coverage import CoveragePath, cover
+from chaosmission.coverage import CoveragePath, CoveragePolicy, PaperPolicy, cover
 from chaosmission.decomposition import Decomposition, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
 from chaosmission.grid import Grid, rasterize
+from chaosmission.guided import DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
 from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
 from chaosmission.projection import LocalField, project_field
 from chaosmission.safety import GateResult, check_path
@@ -37,12 +38,25 @@ DEFAULT_FENCE_MARGIN_M = 5.0
 DEFAULT_NOFLY_MARGIN_M = 10.0
 DEFAULT_RESOLUTION_M = 1.0
 DEFAULT_N1 = 420
+# With --until-coverage the loops run until the goal, or until every sub-region is
+# finished; the completion phase then fills what is left.
+MAX_LOOPS = 100_000
 
 
 @dataclass(frozen=True)
 class PlanSettings:
-    """Every planning choice; ``seed`` None draws 128 bits from the OS's secure source."""
+    """Every planning choice; ``seed`` None draws 128 bits from the OS's secure source.
 
+    ``method`` "guided" (default, see :mod:`chaosmission.guided`) or "paper" (the paper's
+    covering procedure as written). ``complete`` adds the completion phase; None adds it
+    when ``until_coverage`` is set, so that the goal is always reached.
+    """
+
+    method: str = "guided"
+    candidates: int = DEFAULT_CANDIDATES
+    perimeter: bool = True
+    until_coverage: float | None = None
+    complete: bool | None = None
     k: float = DEFAULT_K
     n1: int = DEFAULT_N1
     loops: int = 1
@@ -102,8 +116,13 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
     rng = np.random.default_rng(seed)
     start = _start_point(parts, local, settings, rng)
+    policy = _policy(settings, grid, seed)
+    until = settings.until_coverage
     path = _timed(timings, "cover", lambda: cover(
-        parts, start, settings.n1, settings.loops, settings.order, rng, settings.k))
+        parts, start, settings.n1, settings.loops if until is None else MAX_LOOPS,
+        settings.order, rng, policy,
+        complete=until is not None if settings.complete is None else settings.complete,
+        targets=_targets(settings, parts)))
     xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
     gate = _timed(timings, "safety_gate", lambda: check_path(
         xy, local, settings.fence_margin_m, settings.nofly_margin_m))
@@ -111,6 +130,29 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                 gate, timings)
+
+
+def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
+    if settings.method == "paper":
+        if settings.until_coverage is not None or settings.complete:
+            raise PlanningError("--until-coverage and --complete need the guided method; the "
+                                "paper's method does not track coverage while planning")
+        return PaperPolicy(settings.k)
+    if settings.method != "guided":
+        raise PlanningError(f"method must be 'guided' or 'paper', got {settings.method!r}")
+    return GuidedPolicy(grid, settings.swath_m, key_from_seed(seed), settings.candidates,
+                        settings.k, settings.perimeter, settings.until_coverage)
+
+
+def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:
+    """The guided method spends its iterations on sub-regions with room for a pattern
+    (both sides at least a swath); the slivers between them are swept by the laps and,
+    when asked for, the completion phase. The paper's method covers every sub-region."""
+    if settings.method == "paper":
+        return None
+    roomy = [r.id for r in parts.subregions
+             if min(r.rect.width, r.rect.height) >= settings.swath_m]
+    return roomy or None
 
 
 def _start_point(parts: Decomposition, local: LocalField, settings: PlanSettings,

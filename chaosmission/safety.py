@@ -24,9 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from shapely.geometry import Polygon
 
 from chaosmission.errors import SafetyViolation
-from chaosmission.projection import LocalField
+from chaosmission.fence import fence_polygons
+from chaosmission.items import MAV, MissionBundle
+from chaosmission.mission import POSITIONAL_COMMANDS, is_ardupilot_home, mission_positions
+from chaosmission.projection import LocalField, frame_centred_on
 
 TOLERANCE_M = 1e-6
 
@@ -87,7 +91,7 @@ def _raise_first(bad: np.ndarray, what: str, segs: np.ndarray, clearance: np.nda
     where = describe(i) if describe else _leg_text(segs[i])
     raise SafetyViolation(
         f"safety gate: leg {i} {where} {what} (clearance {clearance[i]:.2f} m); "
-        f"{int(bad.sum())} leg(s) fail; nothing was written"
+        f"{int(bad.sum())} leg(s) fail"
     )
 
 
@@ -95,3 +99,42 @@ def _leg_text(seg) -> str:
     (x0, y0), (x1, y1) = np.asarray(seg.coords)
     return f"({x0:.1f}, {y0:.1f}) -> ({x1:.1f}, {y1:.1f}) m"
 
+
+
+def check_bundle(bundle: MissionBundle) -> GateResult:
+    """Re-run the gate on what is about to be sent to a vehicle, also for a foreign .plan.
+
+    The legs are home, every item the mission flies to, and home again after an RTL; they
+    are checked against the bundle's own fence (what the vehicle will enforce), with no
+    extra margin, since a foreign plan does not say which margins it was planned with.
+    """
+    inclusion, exclusion = fence_polygons(bundle.fence)
+    if not inclusion:
+        raise SafetyViolation("the mission carries no inclusion geofence, so its legs cannot "
+                              "be checked; refusing to send an unchecked mission")
+    fence = shapely.union_all(inclusion)
+    if not isinstance(fence, Polygon):
+        raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
+    stops = _flown_stops(bundle)
+    frame = frame_centred_on(fence)
+    local = LocalField(frame, frame.geometry_to_local(fence),
+                       tuple(frame.geometry_to_local(z) for z in exclusion), None)
+    lat = np.array([s[1] for s in stops])
+    lon = np.array([s[2] for s in stops])
+    xy = np.column_stack(frame.to_local(lon, lat))
+    return check_path(xy, local, 0.0, 0.0,
+                      describe=lambda i: f"({stops[i][0]} -> {stops[i + 1][0]})")
+
+
+def _flown_stops(bundle: MissionBundle) -> list[tuple[str, float, float]]:
+    """(label, lat, lon) of every place the mission flies through, from home back home."""
+    home_lat, home_lon, _ = bundle.home
+    stops = [("home", home_lat, home_lon)]
+    positions = iter(mission_positions(bundle.mission))
+    for item in bundle.mission:
+        if item.command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            stops.append((f"item {item.seq} RTL", home_lat, home_lon))
+        elif item.command in POSITIONAL_COMMANDS and not is_ardupilot_home(item):
+            lat, lon = next(positions)
+            stops.append((f"item {item.seq}", lat, lon))
+    return stops

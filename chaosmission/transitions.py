@@ -33,6 +33,7 @@ narrower region of every pair spans its whole portal.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from chaosmission.chaos import DEFAULT_K, iterate
@@ -87,15 +88,27 @@ def plan_transition(decomposition: Decomposition, source: int, target: int) -> T
     return Transition(source, target, SafetyZone(pair, source, src_cut), dst_cut)
 
 
+Step = Callable[[Rect, tuple[float, float]], tuple[float, float]]
+
+
+def paper_step(k: float = DEFAULT_K) -> Step:
+    """The paper's step into a rectangle: iterate it from the current point."""
+    return lambda rect, point: iterate(rect, point, k)
+
+
 def transition_steps(transition: Transition, point: tuple[float, float],
-                     k: float = DEFAULT_K) -> list[tuple[float, float]]:
-    """The 1 or 2 waypoints that carry ``point`` from the source into the target."""
+                     step: Step) -> list[tuple[float, float]]:
+    """The 1 or 2 waypoints that carry ``point`` from the source into the target.
+
+    ``step(rect, point)`` picks the next waypoint inside ``rect``; any point of it is safe,
+    so the safety argument above holds for every step rule.
+    """
     zone = transition.zone.rect
     if not transition.zone_in_source:
-        return [iterate(zone, point, k)]
+        return [step(zone, point)]
     steps = []
     if not zone.contains(point[0], point[1]):
-        point = iterate(zone, point, k)
+        point = step(zone, point)
         steps.append(point)
-    steps.append(iterate(transition.landing, point, k))
+    steps.append(step(transition.landing, point))
     return steps

@@ -60,7 +60,7 @@ def test_random_fields_partition_exactly_with_a_consistent_adjacency(field):
         touching |= {(min(x, y), max(x, y)) for x, y in zip(a[keep], b[keep], strict=True)}
     assert touching == set(parts.portals)
     for portal in parts.portals.values():
-        assert portal.length >= grid.resolution_m
+        assert portal.length >= grid.resolution_m - 1e-9
 
 
 def test_paper_merge_chains_only_identical_runs():
@@ -96,3 +96,35 @@ def test_small_subregions_are_reported(paper_field):
     grid = rasterize(paper_field, 1.0, 0.0, 0.0, 0.0)
     assert decompose(grid, min_side_m=35.0).small != ()
     assert decompose(grid, min_side_m=30.0).small == ()
+
+
+@settings(max_examples=60, deadline=None)
+@given(masks)
+def test_largest_rectangle_is_the_largest(free):
+    from chaosmission.decomposition import largest_rectangle
+
+    i0, j0, i1, j1 = largest_rectangle(free)
+    assert free[j0:j1, i0:i1].all()
+    area = (i1 - i0) * (j1 - j0)
+    rows, cols = free.shape
+    for a in range(rows):
+        for b in range(a + 1, rows + 1):
+            run = free[a:b].all(axis=0)
+            best = 0
+            length = 0
+            for cell in run:
+                length = length + 1 if cell else 0
+                best = max(best, length)
+            assert best * (b - a) <= area
+
+
+def test_best_prefers_roomy_rectangles_on_slanted_fields():
+    free = np.zeros((60, 80), dtype=bool)
+    for j in range(60):
+        free[j, j // 3: 80 - j // 2] = True  # both side edges slanted
+    candidates = candidate_partitions(free, min_cells=10)
+    assert_partition(free, candidates["largest_first"])
+    rows = candidates["top_bottom"]
+    assert max(b[3] - b[1] for b in rows) <= 2  # the paper's merge: strips of one or two rows
+    big = [b for b in candidates["largest_first"] if min(b[2] - b[0], b[3] - b[1]) >= 10]
+    assert sum((b[2] - b[0]) * (b[3] - b[1]) for b in big) >= 0.75 * free.sum()

@@ -14,7 +14,8 @@ from chaosmission.coverage import COVERAGE, TRANSITION
 from chaosmission.outputs import safety_zones
 from chaosmission.pipeline import PlanSettings, plan_field
 
-PAPER = dict(fence_margin_m=0.0, nofly_margin_m=0.0, resolution_m=1.0, grid_angle=0.0)
+PAPER = dict(method="paper", fence_margin_m=0.0, nofly_margin_m=0.0, resolution_m=1.0,
+             grid_angle=0.0)
 # NOTES.md's table, x 10: corner (a, b) and size (w, h) of each sub-region.
 SUBREGIONS = {"ABC": (0, 70, 100, 30), "H": (0, 30, 30, 40), "D": (70, 30, 30, 40),
               "EFG": (0, 0, 100, 30)}
@@ -110,7 +111,7 @@ def test_transitions_are_counted_as_nt(paper_field):
 def test_the_paper_case_file_gives_the_same_decomposition():
     pytest.importorskip("chaosmission.field")
     path = Path(__file__).resolve().parents[1] / "missions" / "paper_case.geojson"
-    p = plan_field(str(path), PlanSettings(n1=420, seed=3, fence_margin_m=0.0,
+    p = plan_field(str(path), PlanSettings(method="paper", n1=420, seed=3, fence_margin_m=0.0,
                                            nofly_margin_m=0.0, resolution_m=1.0))
     boxes = sorted((round(r.rect.u0 - p.grid.origin_u, 6), round(r.rect.v0 - p.grid.origin_v, 6),
                     round(r.rect.width, 6), round(r.rect.height, 6))

@@ -44,20 +44,26 @@ def test_margins_are_exact_distances():
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(field=random_fields(size=160.0), seed=st.integers(0, 2**64 - 1),
        fence_margin=st.sampled_from([0.0, 2.0, 5.0]), nofly_margin=st.sampled_from([0.0, 3.0]),
-       order=st.sampled_from(["cw", "ccw", "random"]))
+       order=st.sampled_from(["cw", "ccw", "random"]), method=st.sampled_from(["paper", "guided"]))
 def test_random_fields_give_safe_paths_visiting_every_subregion(field, seed, fence_margin,
-                                                                nofly_margin, order):
+                                                                nofly_margin, order, method):
     try:
         plan = plan_field(field, PlanSettings(
-            n1=60, loops=2, order=order, seed=seed, resolution_m=2.0,
+            method=method, n1=60, loops=2, order=order, seed=seed, resolution_m=2.0,
             fence_margin_m=fence_margin, nofly_margin_m=nofly_margin))
     except PlanningError:
         return  # disconnected or empty free space: refused, not flown
     # plan_field ran the gate; run it again on the returned lon/lat path, reprojected.
     x, y = field.frame.to_local(plan.lonlat[:, 0], plan.lonlat[:, 1])
     check_path(np.column_stack([x, y]), field, fence_margin, nofly_margin)
-    visited = set(plan.path.region[plan.path.kind == COVERAGE].tolist())
-    assert visited == {r.id for r in plan.decomposition.subregions}
+    if method == "paper":
+        visited = set(plan.path.region[plan.path.kind == COVERAGE].tolist())
+        assert visited == {r.id for r in plan.decomposition.subregions}
+    else:  # the guided method enters every roomy sub-region at least once
+        entered = set(plan.path.region.tolist())
+        roomy = {r.id for r in plan.decomposition.subregions
+                 if min(r.rect.width, r.rect.height) >= plan.settings.swath_m}
+        assert roomy <= entered
     assert plan.path.max_transition_steps <= 2
 
 
@@ -72,3 +78,33 @@ def test_home_outside_the_free_area_is_refused():
     field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), (1.0, 1.0))
     with pytest.raises(PlanningError, match="home .* not in the free area"):
         plan_field(field, PlanSettings(seed=1, fence_margin_m=5.0))
+
+
+def test_bundle_gate_refuses_the_px4_sample_whose_rtl_crosses_an_exclusion():
+    """PX4's geofence-avoidance test plan returns home straight through a no-fly polygon."""
+    from tests.conftest import SAMPLES
+
+    plan = SAMPLES / "px4_multicopter_mission_geofence_avoid.plan"
+    if not plan.exists():
+        pytest.skip("shared/samples is not beside the repository")
+    from chaosmission.qgc_plan import read_plan
+    from chaosmission.safety import check_bundle
+
+    with pytest.raises(SafetyViolation, match=r"item \d+ -> item \d+ RTL\) enters no-fly zone"):
+        check_bundle(read_plan(plan))
+
+
+def test_bundle_gate_passes_a_planned_sortie_and_refuses_a_missing_fence(tmp_path):
+    import dataclasses
+
+    from chaosmission.cli import main
+    from chaosmission.qgc_plan import read_plan
+    from chaosmission.safety import check_bundle
+    from tests.conftest import MISSIONS
+
+    assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
+                 "--out", str(tmp_path / "o"), "--format", "plan"]) == 0
+    bundle = read_plan(tmp_path / "o" / "sortie-01.plan")
+    assert check_bundle(bundle).legs >= 40
+    with pytest.raises(SafetyViolation, match="no inclusion geofence"):
+        check_bundle(dataclasses.replace(bundle, fence=()))

@@ -7,8 +7,10 @@ from pathlib import Path
 
 from chaosmission.coverage import ORDERS
 from chaosmission.errors import ChaosmissionError
+from chaosmission.exports import add_mission_options, export_writers, load_fitted_field
+from chaosmission.guided import DEFAULT_CANDIDATES
 from chaosmission.metrics import DEFAULT_SWATH_M
-from chaosmission.outputs import write_plan_folder
+from chaosmission.outputs import write_core, write_plan_folder
 from chaosmission.pipeline import (
     DEFAULT_FENCE_MARGIN_M,
     DEFAULT_N1,
@@ -67,6 +69,19 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                             "right_left", "greedy_rows", "greedy_columns"],
                    help="sub-region decomposition: fewest sub-regions over all methods (best), "
                         "over the paper's four merge directions (paper), or one by name")
+    g.add_argument("--method", choices=["guided", "paper"], default="guided",
+                   help="guided (default): secret-keyed Standard-map candidates chosen by "
+                        "coverage; paper: the paper's covering procedure as written")
+    g.add_argument("--candidates", type=int, default=DEFAULT_CANDIDATES,
+                   help=f"guided: keyed orbits to choose each waypoint from (default "
+                        f"{DEFAULT_CANDIDATES}); more cover faster but are easier to predict")
+    g.add_argument("--until-coverage", type=float, default=None, metavar="F",
+                   help="guided: fly loops until this share of the free cells is covered "
+                        "(0-1], then complete it; replaces --loops")
+    g.add_argument("--complete", action="store_true",
+                   help="guided: finish with a completion phase that covers every free cell")
+    g.add_argument("--no-perimeter", action="store_true",
+                   help="guided: no lap of each sub-region's edges on its first visit")
 
 
 def settings_from(args: argparse.Namespace) -> PlanSettings:
@@ -77,7 +92,17 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
     for name in ("resolution_m", "swath_m"):
         if not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be positive")
+    until = getattr(args, "until_coverage", None)
+    if until is not None and not 0 < until <= 1:
+        raise UsageError(f"--until-coverage must be in (0, 1], got {until}")
+    if getattr(args, "candidates", DEFAULT_CANDIDATES) < 1:
+        raise UsageError("--candidates must be at least 1")
     return PlanSettings(
+        method=getattr(args, "method", "guided"),
+        candidates=getattr(args, "candidates", DEFAULT_CANDIDATES),
+        perimeter=not getattr(args, "no_perimeter", False),
+        until_coverage=until,
+        complete=True if getattr(args, "complete", False) else None,
         k=args.k, n1=args.n1, loops=args.loops, order=args.order,
         resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
         nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
@@ -87,8 +112,13 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
 
 def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
     """Plan ``args.field`` with the parsed options and write the plan folder ``out_dir``."""
-    plan = plan_field(str(args.field), settings_from(args))
-    return plan, write_plan_folder(plan, out_dir)
+    settings = settings_from(args)
+    field, fit, timings = load_fitted_field(args.field, getattr(args, "max_fence_items", None),
+                                            settings)
+    writers = [write_core, *export_writers(args, fit)]  # refuses bad mission options first
+    plan = plan_field(field, settings)
+    plan.timings_s.update(timings)
+    return plan, write_plan_folder(plan, out_dir, writers)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -110,4 +140,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("field", help="field file: GeoJSON FeatureCollection or .plan")
     parser.add_argument("--out", required=True, help="output folder (created or replaced)")
     add_plan_options(parser)
+    add_mission_options(parser)
     parser.set_defaults(run=run)

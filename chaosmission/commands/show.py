@@ -1,0 +1,208 @@
+"""``chaosmission show DIR_OR_PLAN``: what a plan folder or a .plan file holds, in brief.
+
+A plan folder is summarised from its report.json (field, path, patrol, one line per
+sortie); a single .plan file, which may come from another tool, from its items: firmware,
+home, items, the flown length and an estimated flight time. ``--json`` prints the same
+figures as one JSON object, for scripts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from chaosmission.errors import FieldError
+from chaosmission.fence import fence_shapes
+from chaosmission.items import MAV, MissionBundle
+from chaosmission.mission import MissionSettings
+from chaosmission.projection import LocalFrame
+from chaosmission.qgc_plan import read_plan
+from chaosmission.sortie_geojson import sortie_path
+from chaosmission.sorties import CLIMB_RATE_M_S, DESCENT_RATE_M_S, flight_time_s
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``show`` sub-command."""
+    parser = sub.add_parser("show", help="summarise a plan folder or a .plan file",
+                            description="Print sorties, items, lengths, flight times and "
+                                        "coverage of a `chaosmission plan` folder (from its "
+                                        "report.json) or of a single QGroundControl .plan.")
+    parser.add_argument("target", metavar="DIR_OR_PLAN",
+                        help="a `chaosmission plan` output folder or a .plan file")
+    parser.add_argument("--json", action="store_true",
+                        help="print the summary as one JSON object instead of text")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Summarise ``args.target`` as text or JSON."""
+    target = Path(args.target)
+    if target.is_dir():
+        summary = folder_summary(target)
+        text = folder_text(summary)
+    elif target.is_file():
+        summary = plan_file_summary(target)
+        text = plan_file_text(summary)
+    else:
+        raise FieldError(f"{target}: no such file or folder")
+    print(json.dumps(summary, indent=2, allow_nan=False) if args.json else text)
+    return 0
+
+
+# -- plan folders ------------------------------------------------------------------------
+
+
+def folder_summary(folder: Path) -> dict[str, Any]:
+    """The figures of a plan folder, from its report.json."""
+    report = _read_report(folder)
+    return {
+        "folder": str(folder),
+        "source": report.get("source"),
+        "seed": report.get("seed"),
+        "subregions": len(report.get("subregions", [])),
+        "path": {key: report.get(key) for key in (
+            "waypoints", "path_length_m", "coverage_fraction", "swath_m", "free_area_m2")},
+        "fence_fit": report.get("fence_fit"),
+        "mission": report.get("mission"),
+        "patrol": report.get("patrol"),
+        "sorties": report.get("sorties", []),
+    }
+
+
+def _read_report(folder: Path) -> dict[str, Any]:
+    path = folder / "report.json"
+    try:
+        content = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise FieldError(f"{folder}: no report.json; is it a `chaosmission plan` folder?"
+                         ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise FieldError(f"{path}: cannot be read as JSON ({exc})") from None
+    if not isinstance(content, dict):
+        raise FieldError(f"{path}: expected a JSON object")
+    return content
+
+
+def folder_text(summary: dict[str, Any]) -> str:
+    """The folder summary as a few lines and a table of sorties."""
+    path, patrol = summary["path"], summary["patrol"]
+    lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, "
+             f"seed {summary['seed']}"]
+    if path.get("path_length_m") is not None:
+        lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
+                     f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
+                     f"{_percent(path['coverage_fraction'])} at a {path['swath_m']:g} m swath")
+    fit = summary["fence_fit"]
+    if fit:
+        lines.append(f"  fence: {fit['vertices_before']} -> {fit['vertices_after']} vertices, "
+                     f"{fit['free_area_lost_m2']:.0f} m2 of free area given up")
+    if patrol:
+        plural = "" if patrol["sorties"] == 1 else "s"
+        lines.append(f"  patrol: {patrol['sorties']} sortie{plural}, {patrol['items']} items, "
+                     f"{patrol['length_m'] / 1000:.1f} km, {_duration(patrol['flight_time_s'])} "
+                     f"in the air; home: {patrol['home']}; stopped by {patrol['stopped_by']}")
+    if summary["sorties"]:
+        lines.append(f"  {'sortie':>6} {'items':>6} {'km':>7} {'min':>6} {'end':>7} "
+                     f"{'+cover':>7} {'covered':>8}")
+        lines += [
+            f"  {s['sortie']:>6} {s['items']:>6} {s['length_m'] / 1000:>7.2f} "
+            f"{s['flight_time_s'] / 60:>6.1f} {s['end_used']:>7} "
+            f"{_percent(s['coverage_added']):>7} {_percent(s['coverage_after']):>8}"
+            for s in summary["sorties"]
+        ]
+    else:
+        lines.append("  no sorties in this folder's report")
+    return "\n".join(lines)
+
+
+# -- single .plan files -------------------------------------------------------------------
+
+
+def plan_file_summary(path: Path) -> dict[str, Any]:
+    """The figures of one .plan file, from its items."""
+    if path.suffix.lower() != ".plan":
+        raise FieldError(f"{path}: expected a plan folder or a .plan file")
+    bundle = read_plan(path)
+    points = sortie_path(bundle)
+    length = _length_m(points, bundle.home)
+    altitude, speed = _altitude_and_speed(bundle)
+    settings = MissionSettings(altitude_m=altitude, speed_m_s=speed, firmware=bundle.firmware)
+    shapes = fence_shapes(bundle.fence)
+    return {
+        "plan": str(path),
+        "firmware": bundle.firmware,
+        "home": list(bundle.home),
+        "items": len(bundle.mission),
+        "positions": len(points),
+        "length_m": round(length, 2),
+        "altitude_m": altitude,
+        "speed_m_s": speed,
+        "flight_time_s": round(flight_time_s(length, settings, _end_command(bundle)), 1),
+        "end": _end_command(bundle),
+        "fence": {"inclusions": sum(s.inclusion for s in shapes),
+                  "exclusions": sum(not s.inclusion for s in shapes),
+                  "items": len(bundle.fence)},
+        "rally": len(bundle.rally),
+    }
+
+
+def _length_m(points: tuple[tuple[float, float], ...], home: tuple[float, float, float]) -> float:
+    """Horizontal length of a (lat, lon) polyline, in a local frame centred on home."""
+    if len(points) < 2:
+        return 0.0
+    lat, lon = np.array(points, float).T
+    x, y = LocalFrame(lon0=home[1], lat0=home[0]).to_local(lon, lat)
+    return float(np.hypot(np.diff(x), np.diff(y)).sum())
+
+
+def _altitude_and_speed(bundle: MissionBundle) -> tuple[float, float]:
+    """Cruise altitude (the take-off's, else the first item's) and speed (DO_CHANGE_SPEED)."""
+    defaults = MissionSettings()
+    altitude, speed = None, None
+    for item in bundle.mission:
+        if item.command == MAV.MAV_CMD_NAV_TAKEOFF and altitude is None:
+            altitude = item.z
+        if item.command == MAV.MAV_CMD_DO_CHANGE_SPEED and speed is None and item.param2 > 0:
+            speed = item.param2
+    altitude = altitude if altitude and math.isfinite(altitude) and altitude > 0 else (
+        defaults.altitude_m)
+    return float(altitude), float(speed or defaults.speed_m_s)
+
+
+def _end_command(bundle: MissionBundle) -> str:
+    if not bundle.mission:
+        return "none"
+    names = {MAV.MAV_CMD_NAV_LAND: "land", MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl",
+             MAV.MAV_CMD_NAV_LOITER_UNLIM: "loiter"}
+    return names.get(bundle.mission[-1].command, f"command {bundle.mission[-1].command}")
+
+
+def plan_file_text(summary: dict[str, Any]) -> str:
+    """The .plan summary as a few lines."""
+    lat, lon, alt = summary["home"]
+    fence = summary["fence"]
+    return "\n".join([
+        f"plan file {summary['plan']} ({summary['firmware']})",
+        f"  home: lat {lat:.7f}, lon {lon:.7f}, {alt:g} m AMSL",
+        f"  mission: {summary['items']} items, {summary['positions']} positions, "
+        f"{summary['length_m'] / 1000:.2f} km, ends with {summary['end']}",
+        f"  estimated flight time: {_duration(summary['flight_time_s'])} at "
+        f"{summary['speed_m_s']:g} m/s and {summary['altitude_m']:g} m (climb "
+        f"{CLIMB_RATE_M_S:g} m/s, descent {DESCENT_RATE_M_S:g} m/s)",
+        f"  fence: {fence['inclusions']} inclusion and {fence['exclusions']} exclusion "
+        f"shapes, {fence['items']} items; rally points: {summary['rally']}",
+    ])
+
+
+def _percent(fraction: float | None) -> str:
+    return "-" if fraction is None else f"{fraction:.1%}"
+
+
+def _duration(seconds: float) -> str:
+    minutes = round(seconds / 60.0)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"

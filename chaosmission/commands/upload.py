@@ -1,0 +1,303 @@
+"""``chaosmission upload``: send one sortie to a vehicle and verify it by read-back.
+
+The input may be a field (planned here first, into a kept folder, so that the operator can
+see, replay and audit exactly what was uploaded), the output folder of ``chaosmission
+plan``, or a single .plan file. Whatever its origin, the sortie passes the independent
+safety gate again before anything goes on the link: a .plan file may have been written by
+another tool or edited by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import re
+import sys
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from pymavlink import mavutil
+from tqdm import tqdm
+
+from chaosmission.commands.plan import add_plan_options, plan_into
+from chaosmission.errors import FieldError, SafetyViolation
+from chaosmission.exports import add_mission_options
+from chaosmission.items import MissionBundle
+from chaosmission.qgc_plan import read_plan
+from chaosmission.safety import check_bundle
+from chaosmission.upload import (
+    DEFAULT_CONNECTION,
+    Hooks,
+    LinkSettings,
+    UploadReport,
+    VehicleSession,
+    open_vehicle,
+)
+
+MAV = mavutil.mavlink
+FIELD_SUFFIXES = (".geojson", ".json")
+DEFAULT_OUT_ROOT = Path("chaosmission-out")
+_SORTIE_NAME = re.compile(r"sortie-(\d+)\.plan")
+
+Say = Callable[[str], None]
+#: Most items per mission type the vehicle stores (see VehicleSession.upload_verified).
+Capacity = dict[int, int]
+
+
+@dataclass(frozen=True)
+class Sortie:
+    """The one sortie a run sends, where it came from, and its plan when planned here."""
+
+    path: Path
+    number: int
+    count: int
+    bundle: MissionBundle
+    #: The :class:`chaosmission.pipeline.Plan`, only when this run planned the field.
+    plan: object | None = None
+
+
+def add_link_options(parser: argparse.ArgumentParser) -> None:
+    """Add the options shared by ``upload`` and ``fly``: input, link, sortie, output."""
+    parser.add_argument(
+        "target",
+        metavar="FIELD_OR_DIR_OR_PLAN",
+        help="a field (.geojson/.json, planned first), a `chaosmission plan` output folder, "
+        "or a QGroundControl .plan file",
+    )
+    parser.add_argument(
+        "--sortie", type=int, default=None, metavar="N",
+        help="which sortie of a plan folder to send (default: the first)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="DIR",
+        help="when planning a field: the plan folder to keep (default: a new timestamped "
+        f"folder under ./{DEFAULT_OUT_ROOT}/)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--timeout-s", type=float, default=None, metavar="S",
+        help="MAVSDK's per-message link timeout (default 0.5); raise it for slow telemetry "
+        "radios",
+    )  # fmt: skip
+    parser.add_argument(
+        "--connect-timeout-s", type=float, default=10.0, metavar="S",
+        help="how long to wait for the vehicle's first heartbeat (default 10)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress bar and no step-by-step lines"
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``upload`` sub-command."""
+    parser = sub.add_parser(
+        "upload",
+        help="upload a sortie to a vehicle and verify it by read-back",
+        description="Upload mission, geofence and rally points of one sortie with MAVSDK, "
+        "download them again and compare item by item. Success is reported only after the "
+        "read-back matches.",
+    )
+    add_link_options(parser)
+    link = parser.add_mutually_exclusive_group()
+    link.add_argument(
+        "--connection", default=DEFAULT_CONNECTION, metavar="URL",
+        help=f"MAVSDK connection URL: udpin://, tcpout://, serial:// "
+        f"(default {DEFAULT_CONNECTION})",
+    )  # fmt: skip
+    link.add_argument(
+        "--sim", action="store_true",
+        help="start the built-in mock vehicle on a free loopback port and upload to it",
+    )  # fmt: skip
+    add_plan_options(parser)
+    add_mission_options(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Resolve the sortie, gate it, upload it (to the mock with --sim) and verify it."""
+    say = sayer(args.quiet)
+    sortie = resolve_sortie(args, say)
+    check_safe(sortie)
+    with vehicle_link(args, sortie.bundle, say) as (settings, capacity):
+        report = asyncio.run(_upload(sortie, settings, capacity, args.quiet))
+    print(summary_line(sortie, report))
+    return 0
+
+
+async def _upload(
+    sortie: Sortie, settings: LinkSettings, capacity: Capacity, quiet: bool
+) -> UploadReport:
+    async with open_vehicle(settings) as vehicle:
+        return await upload_with_bar(vehicle, sortie, capacity, quiet)
+
+
+async def upload_with_bar(
+    vehicle: VehicleSession, sortie: Sortie, capacity: Capacity, quiet: bool
+) -> UploadReport:
+    """Upload and verify ``sortie`` on an open link, with a progress bar on stderr."""
+    with ItemBar(enabled=not quiet and sys.stderr.isatty()) as bar:
+        hooks = Hooks(on_progress=bar.update, on_retry=bar.note)
+        return await vehicle.upload_verified(
+            sortie.bundle, source=str(sortie.path), capacity=capacity, hooks=hooks
+        )
+
+
+def summary_line(sortie: Sortie, report: UploadReport) -> str:
+    """Say in one line what is now verified on the vehicle."""
+    counts = report.item_counts
+    return (
+        f"verified on {report.url} ({report.firmware}): {sortie.path} (sortie {sortie.number} "
+        f"of {sortie.count}): {counts['mission']} mission items, {counts['geofence']} "
+        f"geofence items, {counts['rally points']} rally points read back identical; mission "
+        f"upload {report.mission_upload_s:.2f} s ({report.mission_items_per_s:.0f} items/s)"
+    )
+
+
+class ItemBar:
+    """Show mission items sent as a tqdm bar on stderr, created on the first report."""
+
+    def __init__(self, enabled: bool) -> None:
+        self._enabled = enabled
+        self._bar: tqdm | None = None
+
+    def update(self, stage: str, done: int, total: int) -> None:
+        """Move the bar to ``done`` of ``total`` items of ``stage``."""
+        if not self._enabled:
+            return
+        if self._bar is None:
+            self._bar = tqdm(total=total, desc=f"uploading {stage}", unit="item", file=sys.stderr)
+        self._bar.update(done - self._bar.n)
+
+    def note(self, text: str) -> None:
+        """Print a warning line on stderr without breaking the bar."""
+        tqdm.write(f"chaosmission: {text}", file=sys.stderr)
+
+    def __enter__(self) -> ItemBar:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def sayer(quiet: bool) -> Say:
+    """Return ``say(text)``: a step line on stdout, silent with --quiet."""
+
+    def say(text: str) -> None:
+        if not quiet:
+            print(text, flush=True)
+
+    return say
+
+
+def resolve_sortie(args: argparse.Namespace, say: Say) -> Sortie:
+    """Find the sortie ``args.target`` names, planning a field first if it is one."""
+    target = Path(args.target)
+    if not target.exists():
+        raise FieldError(f"{target}: no such file or folder")
+    if target.is_file() and target.suffix.lower() == ".plan":
+        if args.sortie not in (None, 1):
+            raise FieldError(f"{target} is a single sortie; --sortie {args.sortie} does not apply")
+        return Sortie(target, 1, 1, read_plan(target))
+    plan = None
+    if target.is_file() and target.suffix.lower() in FIELD_SUFFIXES:
+        plan, target = plan_here(args, target, say)
+    if not target.is_dir():
+        raise FieldError(
+            f"{target}: expected a field (.geojson/.json), a plan folder or a .plan file"
+        )
+    sorties = sortie_files(target)
+    number = 1 if args.sortie is None else args.sortie
+    if number not in sorties:
+        raise FieldError(
+            f"{target} holds sorties {min(sorties)}..{max(sorties)}; there is no sortie {number}"
+        )
+    if len(sorties) > 1 and args.sortie is None:
+        say(f"{target} holds {len(sorties)} sorties; sending sortie 1 (choose with --sortie N)")
+    path = sorties[number]
+    return Sortie(path, number, len(sorties), read_plan(path), plan)
+
+
+def sortie_files(folder: Path) -> dict[int, Path]:
+    """Map sortie numbers to the folder's ``sortie-NN.plan`` files; refuse a folder without."""
+    found = {}
+    for path in folder.iterdir():
+        match = _SORTIE_NAME.fullmatch(path.name)
+        if match and path.is_file():
+            found[int(match.group(1))] = path
+    if not found:
+        raise FieldError(f"{folder}: no sortie-NN.plan files; is it a `chaosmission plan` folder?")
+    return found
+
+
+def plan_here(args: argparse.Namespace, field: Path, say: Say) -> tuple[object, Path]:
+    """Plan ``field`` into ``--out`` or a new timestamped folder, and say where it went."""
+    out = args.out if args.out is not None else new_out_dir(DEFAULT_OUT_ROOT)
+    args.field = str(field)
+    plan, folder = plan_into(args, out)
+    say(f"planned {field} with seed {plan.seed} into {folder} (replay with --seed {plan.seed})")
+    return plan, folder
+
+
+def new_out_dir(root: Path) -> Path:
+    """Return a not yet existing ``root/YYYYmmdd-HHMMSS[-n]`` folder name (UTC)."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    candidate, n = root / stamp, 1
+    while candidate.exists():
+        n += 1
+        candidate = root / f"{stamp}-{n}"
+    root.mkdir(parents=True, exist_ok=True)
+    return candidate
+
+
+def check_safe(sortie: Sortie) -> None:
+    """Re-run the independent safety gate on the sortie, naming its file on failure."""
+    try:
+        check_bundle(sortie.bundle)
+    except SafetyViolation as exc:
+        raise SafetyViolation(f"{sortie.path}: {exc}; not uploaded") from None
+
+
+@contextlib.contextmanager
+def vehicle_link(
+    args: argparse.Namespace, bundle: MissionBundle, say: Say, *, time_factor: float = 1.0
+) -> Iterator[tuple[LinkSettings, Capacity]]:
+    """Yield the link settings and known capacity; with --sim, run a mock vehicle meanwhile.
+
+    The capacity is what ``--max-items`` / ``--max-fence-items`` say the vehicle stores
+    (the limits the sorties were planned for), and with --sim also the mock's own storage.
+    """
+    capacity = {
+        MAV.MAV_MISSION_TYPE_MISSION: args.max_items,
+        MAV.MAV_MISSION_TYPE_FENCE: args.max_fence_items,
+    }
+    if not args.sim:
+        yield LinkSettings(args.connection, args.timeout_s, args.connect_timeout_s), capacity
+        return
+    with simulated_vehicle(bundle, time_factor=time_factor) as (url, storage):
+        say(f"started a simulated {bundle.firmware} vehicle; connecting on {url}")
+        capacity = {mission_type: min(limit, storage) for mission_type, limit in capacity.items()}
+        yield LinkSettings(url, args.timeout_s, args.connect_timeout_s), capacity
+
+
+@contextlib.contextmanager
+def simulated_vehicle(
+    bundle: MissionBundle, *, time_factor: float = 1.0
+) -> Iterator[tuple[str, int]]:
+    """Run a sitl_mock vehicle at the bundle's home on a free loopback UDP port.
+
+    Yields the MAVSDK URL to reach it and its storage capacity per list.
+    """
+    from sitl_mock import MockVehicle, VehicleConfig, free_udp_port
+
+    port = free_udp_port()
+    config = VehicleConfig(
+        url=f"udpout:127.0.0.1:{port}",
+        flavour=bundle.firmware,
+        home=bundle.home,
+        time_factor=time_factor,
+    )
+    with MockVehicle(config):
+        yield f"udpin://127.0.0.1:{port}", config.storage_capacity

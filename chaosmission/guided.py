@@ -1,0 +1,326 @@
+"""The default method: secret-keyed Standard-map orbits, chosen by coverage (beyond the paper).
+
+Why not the paper's rule as it stands. Measured on a 100 m square with a 5 m swath, the
+paper's waypoints need 6 x the lawnmower length for 90 % coverage and 27 x for 99 %: a
+straight leg between two points of a convex region touches its border only at its ends,
+so the strip of half a swath along every edge is swept many times less than the centre.
+And in the paper the waypoint *is* the map's state (through a known affine map): an
+observer who knows the method and K and sees one waypoint computes every following one.
+
+What this policy does instead, keeping the paper's decomposition, connected-path,
+safety zones and transitions of at most two steps:
+
+* Each sub-region's waypoints lie in its rectangle shrunk by half a swath (a side too
+  short for that collapses to its centre line), and the first visit of a sub-region flies
+  one lap of that shrunk rectangle: the lap sweeps the edge strips once, the chaotic legs
+  do the rest.
+* ``candidates`` independent Standard-map orbits run on the torus [0, 2 pi)^2, each step
+  mapped onto the current target rectangle by Eq. 3's affine map. The next waypoint is the
+  candidate that covers the most not yet covered free cells per metre flown. More
+  candidates cover faster but make the choice easier to guess: the knob trades coverage
+  per metre against predictability (``bench/predictability.py`` prints the curve).
+* The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
+  keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
+  ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
+  shown; the orbit whose candidate is flown is revealed by that waypoint, so it is at once
+  re-keyed from the PRF with a fresh counter. An observer thus only ever sees iterates of
+  states it has never seen, drawn from PRF outputs: recovering the key from them would
+  mean distinguishing BLAKE2b's keyed output from random, and the candidates it did see
+  (the chosen ones) carry no information about the next state of any orbit. What the
+  observer can still exploit is the choice rule itself (it knows the coverage so far),
+  which is why the number of candidates is kept moderate.
+* Every waypoint is a Standard-map iterate (K = 8, largest Lyapunov exponent > 0) of its
+  orbit; every point of every sub-region can be drawn, since the map is onto the torus.
+* Transitions use the same keyed candidates, mapped onto the safety zone and then onto
+  the landing part of the target: any point of those rectangles is safe (see
+  :mod:`chaosmission.transitions`), so the safety argument is unchanged.
+* ``until_coverage`` stops the loops once the coverage of the free cells reaches it, and
+  the completion phase flies to every free cell still uncovered, nearest first, so that
+  100 % is reached in finite length.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
+from chaosmission.decomposition import Decomposition, Rect, SubRegion
+from chaosmission.grid import Grid
+from chaosmission.swath import capsule_cells
+
+DEFAULT_CANDIDATES = 8
+# A sub-region counts as done (left, and not visited again by later loops) once less than
+# this share of the cells its waypoints can reach is uncovered: the last few cells cost the
+# most flight, and the completion phase covers them with short legs.
+REVISIT_SHARE = float(__import__("os").environ.get("RS", "0.03"))
+# A draw is flown only if its best candidate adds at least this share of fresh ground's new
+# cells per metre; after PATIENCE draws in a row that do not, the sub-region is left.
+LEAVE_BELOW = float(__import__("os").environ.get("LB", "0.25"))
+PATIENCE = 3
+BAR_DECAY = 0.7
+MAX_GUIDED_LOOPS = 20
+Point = tuple[float, float]
+
+
+class KeyedOrbits:
+    """``count`` Standard-map orbits whose states are drawn from a keyed BLAKE2b PRF."""
+
+    def __init__(self, key: bytes, count: int, k: float = DEFAULT_K) -> None:
+        if len(key) < 16:
+            raise ValueError("the key must have at least 128 bits")
+        self._key = key[:64]
+        self._counter = 0
+        self.k = k
+        self.states = np.array([self._fresh() for _ in range(count)])
+
+    def _fresh(self) -> tuple[float, float]:
+        digest = hashlib.blake2b(self._counter.to_bytes(16, "big"), key=self._key,
+                                 digest_size=16).digest()
+        self._counter += 1
+        a, b = int.from_bytes(digest[:8], "big"), int.from_bytes(digest[8:], "big")
+        return a / 2**64 * TWO_PI, b / 2**64 * TWO_PI
+
+    def advance(self) -> np.ndarray:
+        """Step every orbit once; returns the new states (count, 2)."""
+        x, y = self.states[:, 0], self.states[:, 1]
+        x = np.mod(x + self.k * np.sin(y), TWO_PI)
+        y = np.mod(y + x, TWO_PI)
+        self.states = np.column_stack([x, y])
+        return self.states
+
+    def coin(self) -> bool:
+        """A secret fair coin from the PRF."""
+        return self._fresh()[0] < math.pi
+
+    def rekey(self, index: int) -> None:
+        """Replace a revealed orbit's state by a fresh PRF output."""
+        self.states[index] = self._fresh()
+
+
+def key_from_seed(seed: int) -> bytes:
+    """The PRF key: the seed's bytes (at least 16, so small seeds still key the PRF)."""
+    return seed.to_bytes(max(16, (seed.bit_length() + 7) // 8), "big")
+
+
+def interior(rect: Rect, margin: float | tuple[float, float, float, float]) -> Rect:
+    """``rect`` shrunk by ``margin`` (or per side: left, bottom, right, top); an extent too
+    short for its two offsets collapses to the point between them, inside ``rect``.
+    """
+    left, bottom, right, top = (margin,) * 4 if isinstance(margin, (int, float)) else margin
+    u0, u1 = _shrink(rect.u0, rect.u1, left, right)
+    v0, v1 = _shrink(rect.v0, rect.v1, bottom, top)
+    return Rect(u0, v0, u1, v1)
+
+
+def _shrink(lo: float, hi: float, a: float, b: float) -> tuple[float, float]:
+    if hi - lo > a + b:
+        return lo + a, hi - b
+    middle = lo + (hi - lo) * (a / (a + b) if a + b > 0 else 0.5)
+    return middle, middle
+
+
+class CoverageRaster:
+    """Which free cells the path flown so far covers (centre within ``radius``)."""
+
+    def __init__(self, grid: Grid, radius: float) -> None:
+        self.grid = grid
+        self.radius = radius
+        self.uncovered = grid.free.copy()
+        self.free_cells = int(grid.free.sum())
+        self.covered_cells = 0
+
+    def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
+        """Uncovered free cells each leg start -> ends[i] would cover."""
+        starts = np.repeat(np.asarray(start, float)[None, :], len(ends), axis=0)
+        leg, row, col = capsule_cells(self.grid, starts, ends, self.radius)
+        return np.bincount(leg, weights=self.uncovered[row, col], minlength=len(ends))
+
+    def fly(self, start: Point, end: Point) -> None:
+        """Mark the cells a leg covers."""
+        _, row, col = capsule_cells(self.grid, np.asarray([start], float),
+                                    np.asarray([end], float), self.radius)
+        self.covered_cells += int(self.uncovered[row, col].sum())
+        self.uncovered[row, col] = False
+
+    @property
+    def fraction(self) -> float:
+        """Covered share of the free cells."""
+        return self.covered_cells / self.free_cells
+
+
+class GuidedPolicy:
+    """Keyed candidate orbits chosen by new coverage per metre (see the module docstring)."""
+
+    def __init__(self, grid: Grid, swath_m: float, key: bytes, candidates: int = DEFAULT_CANDIDATES,
+                 k: float = DEFAULT_K, perimeter: bool = True,
+                 until_coverage: float | None = None) -> None:
+        if candidates < 1:
+            raise ValueError(f"candidates must be at least 1, got {candidates}")
+        self.margin = swath_m / 2.0
+        self.raster = CoverageRaster(grid, swath_m / 2.0)
+        self.orbits = KeyedOrbits(key, candidates, k)
+        self.min_leg = swath_m
+        self.revisit_share = REVISIT_SHARE
+        self.fresh_rate = swath_m / grid.resolution_m**2  # new cells per metre, fresh ground
+        self.leave_below = LEAVE_BELOW
+        self._loops = 0
+        self.lap = perimeter
+        self.until = until_coverage
+        self.last: Point = (math.nan, math.nan)
+        self._reach_cache: dict[Rect, np.ndarray] = {}
+
+    def _fly(self, point: Point) -> Point:
+        self.raster.fly(self.last, point)
+        self.last = point
+        return point
+
+    def begin(self, start: Point) -> None:
+        """The path starts at ``start``: its swath counts as covered."""
+        self.last = start
+        self._fly(start)
+
+    def _candidates(self, rect: Rect, margin: float | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """The next candidate of every orbit in ``rect`` shrunk by ``margin`` (default half
+        a swath) and its new cells per metre.
+        """
+        states = self.orbits.advance()
+        # A collapsed side has scale 0 in Eq. 3: the candidates then lie on the centre line.
+        affine = AffineMap.onto(interior(rect, self.margin if margin is None else margin))
+        points = np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
+        lengths = np.hypot(*(points - np.asarray(self.last)).T)
+        return points, self.raster.gains(self.last, points) / np.maximum(lengths, self.min_leg)
+
+    def _take(self, points: np.ndarray, score: np.ndarray) -> Point:
+        best = int(np.argmax(score))
+        self.orbits.rekey(best)
+        return self._fly((float(points[best, 0]), float(points[best, 1])))
+
+    def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
+        """Half a swath inside a side that borders blocked cells, 0 on a side between free
+        cells: a lap on that side also sweeps the neighbour's edge strip.
+        """
+        g = self.raster.grid
+        r = g.resolution_m
+        i0, i1 = (round((u - g.origin_u) / r) for u in (rect.u0, rect.u1))
+        j0, j1 = (round((v - g.origin_v) / r) for v in (rect.v0, rect.v1))
+        free = np.pad(g.free, 1)  # outside the grid counts as blocked
+        sides = (free[j0 + 1:j1 + 1, i0], free[j0, i0 + 1:i1 + 1],
+                 free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
+        return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
+
+    def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
+        """One lap of the rectangle (see ``_lap_offsets``) from its corner nearest ``point``."""
+        if not self.lap:
+            return np.empty((0, 2))
+        t = interior(rect, self._lap_offsets(rect))
+        corners = np.array([(t.u0, t.v0), (t.u1, t.v0), (t.u1, t.v1), (t.u0, t.v1)])
+        corners = np.unique(corners, axis=0) if (t.width == 0 or t.height == 0) else corners
+        nearest = int(np.argmin(np.hypot(*(corners - np.asarray(point)).T)))
+        lap = np.roll(corners, -nearest, axis=0)
+        if len(lap) == 4:
+            if self.orbits.coin():  # the lap's direction is secret too
+                lap = np.vstack([lap[:1], lap[:0:-1]])
+            lap = np.vstack([lap, lap[:1]])
+        for p in lap:
+            self._fly((float(p[0]), float(p[1])))
+        return lap
+
+    def cover(self, rect: Rect, point: Point, n: int) -> np.ndarray:
+        """Up to ``n`` chosen candidates in ``rect``. A draw whose best candidate would add
+        less than ``leave_below`` of fresh ground's new cells per metre is not flown (its
+        candidates stay unrevealed); after ``PATIENCE`` such draws in a row the sub-region
+        is left for one with more to gain. It is also left once it is finished (see
+        ``revisit``) or the coverage goal is met."""
+        points: list[Point] = []
+        misses = 0
+        while (len(points) < n and misses < PATIENCE and not self.done()
+               and not self._finished(rect)):
+            candidates, score = self._candidates(rect)
+            if score.max() < self.leave_below * self.fresh_rate:
+                misses += 1
+                continue
+            misses = 0
+            points.append(self._take(candidates, score))
+        return np.array(points).reshape(-1, 2)
+
+    def _finished(self, rect: Rect) -> bool:
+        """Less than the revisit share of the cells within a swath's reach is uncovered."""
+        uncovered, reach = self._cells(rect), self._reach(rect)
+        return bool(uncovered[reach].sum() < self.revisit_share * max(reach.sum(), 1))
+
+    def _cells(self, rect: Rect) -> np.ndarray:
+        """The uncovered-cell mask of a sub-region's rectangle (a live view)."""
+        g = self.raster.grid
+        i0, i1 = (round((u - g.origin_u) / g.resolution_m) for u in (rect.u0, rect.u1))
+        j0, j1 = (round((v - g.origin_v) / g.resolution_m) for v in (rect.v0, rect.v1))
+        return self.raster.uncovered[j0:j1, i0:i1]
+
+    def _reach(self, rect: Rect) -> np.ndarray:
+        """Cells of ``rect`` whose centre is within half a swath of its lap rectangle, the
+        most its waypoints can cover (cached: sub-regions do not change).
+        """
+        if rect not in self._reach_cache:
+            g = self.raster.grid
+            lap = interior(rect, self._lap_offsets(rect))
+            shape = self._cells(rect).shape
+            u = rect.u0 + (np.arange(shape[1]) + 0.5) * g.resolution_m
+            v = rect.v0 + (np.arange(shape[0]) + 0.5) * g.resolution_m
+            du = np.maximum(np.maximum(lap.u0 - u, u - lap.u1), 0.0)
+            dv = np.maximum(np.maximum(lap.v0 - v, v - lap.v1), 0.0)
+            self._reach_cache[rect] = np.hypot(dv[:, None], du[None, :]) <= self.margin
+        return self._reach_cache[rect]
+
+    def step(self, rect: Rect, point: Point) -> Point:
+        """One transition step: the best keyed candidate in ``rect``."""
+        return self._take(*self._candidates(rect))
+
+    def done(self) -> bool:
+        """True once the coverage goal, if any, is reached."""
+        return self.until is not None and self.raster.fraction >= self.until
+
+    def progress(self) -> float:
+        """Covered share of the free cells so far."""
+        return self.raster.fraction
+
+    def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int]:
+        """The targets not yet finished: a loop through nearly covered sub-regions costs
+        transitions and gains little, and what little is left there goes to the completion
+        phase. The bar a candidate must pass to be flown drops by ``BAR_DECAY`` each loop;
+        after ``MAX_GUIDED_LOOPS`` loops every target counts as finished.
+        """
+        self.leave_below = LEAVE_BELOW * BAR_DECAY**self._loops
+        self._loops += 1
+        if self._loops > MAX_GUIDED_LOOPS:
+            return []
+        return [t for t in targets if not self._finished(decomposition.subregions[t].rect)]
+
+    def unfinished(self, decomposition: Decomposition) -> list[int]:
+        """Sub-regions that still hold uncovered free cells."""
+        labels = decomposition.labels[self.raster.uncovered]
+        return np.unique(labels[labels >= 0]).tolist()
+
+    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
+        """Cover every uncovered free cell of ``region`` (or up to the goal). Each waypoint
+        is the best, by new cells per metre, of the uncovered cell centres nearest to the
+        keyed candidates: every leg covers at least one more cell, so this ends, and the
+        order still depends on the secret.
+        """
+        todo = self._cells(region.rect)
+        r = self.raster.grid.resolution_m
+        points: list[Point] = []
+        while todo.any() and not self.done():
+            j, i = np.nonzero(todo)
+            centres = np.column_stack([region.rect.u0 + (i + 0.5) * r,
+                                       region.rect.v0 + (j + 0.5) * r])
+            keyed, _ = self._candidates(region.rect, margin=0.0)
+            nearest = np.argmin(np.hypot(centres[None, :, 0] - keyed[:, None, 0],
+                                         centres[None, :, 1] - keyed[:, None, 1]), axis=1)
+            targets = centres[nearest]
+            lengths = np.hypot(*(targets - np.asarray(self.last)).T)
+            score = self.raster.gains(self.last, targets) / np.maximum(lengths, self.min_leg)
+            points.append(self._take(targets, score))
+        return np.array(points).reshape(-1, 2)

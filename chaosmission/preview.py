@@ -1,0 +1,243 @@
+"""preview.png: one picture an operator can check a patrol against before flying it.
+
+Left: the field in local metres (equal aspect, so distances and angles look as they are):
+geofence and its margin, no-fly zones with their margins hatched, sub-regions, safety
+zones, each sortie's chaotic run in its own colour, transitions dashed, the safe legs to and
+from home dotted, home, and a scale bar. Right: how often each swath-sized cell is passed
+over the whole patrol, with the covered fraction in the title, so gaps and hot spots show.
+
+Everything is drawn with collections (one artist per kind, not one per leg), which keeps a
+10 000-waypoint patrol quick to render; matplotlib runs on the Agg backend, so no display
+is needed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import shapely  # noqa: E402
+from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
+
+from chaosmission.atomic import atomic_write_with  # noqa: E402
+from chaosmission.coverage import TRANSITION  # noqa: E402
+from chaosmission.decomposition import Rect  # noqa: E402
+from chaosmission.metrics import sample_polyline  # noqa: E402
+from chaosmission.outputs import safety_zones  # noqa: E402
+from chaosmission.pipeline import Plan  # noqa: E402
+from chaosmission.sorties import Patrol, Sortie  # noqa: E402
+
+SORTIE_COLOURS = plt.get_cmap("tab10").colors
+DPI = 110
+
+
+def write_preview(plan: Plan, patrol: Patrol, path: str | os.PathLike[str]) -> Path:
+    """Render the preview and write it as a PNG at ``path`` atomically."""
+    figure = render_preview(plan, patrol)
+    try:
+        return atomic_write_with(path, lambda tmp: figure.savefig(tmp, format="png", dpi=DPI))
+    finally:
+        plt.close(figure)
+
+
+def render_preview(plan: Plan, patrol: Patrol) -> Figure:
+    """The two-panel figure: field and patrol, and the visit-count heat map."""
+    minx, miny, maxx, maxy = plan.local.geofence.bounds
+    aspect = (maxy - miny) / max(maxx - minx, 1e-9)
+    height = float(np.clip(5.6 * aspect + 1.4, 4.0, 11.0))
+    figure, (field_ax, heat_ax) = plt.subplots(1, 2, figsize=(15, height), layout="constrained")
+    draw_field(field_ax, plan)
+    draw_patrol(field_ax, plan, patrol)
+    draw_heat_map(heat_ax, plan, patrol)
+    for ax in (field_ax, heat_ax):
+        ax.set_aspect("equal")
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        ax.set_xlim(*_padded(plan.local.geofence.bounds[0::2]))
+        ax.set_ylim(*_padded(plan.local.geofence.bounds[1::2]))
+        add_scale_bar(ax)
+    seed = str(plan.seed)
+    figure.suptitle(f"{plan.field.source if plan.field else 'field'}: "
+                    f"{len(patrol.sorties)} sortie{'' if len(patrol.sorties) == 1 else 's'}, "
+                    f"{patrol.total_length_m / 1000:.1f} km, "
+                    f"seed {seed[:12]}{'...' if len(seed) > 12 else ''}")
+    return figure
+
+
+def _padded(limits: tuple[float, float], share: float = 0.04) -> tuple[float, float]:
+    low, high = limits
+    pad = (high - low) * share
+    return low - pad, high + pad
+
+
+def draw_field(ax, plan: Plan) -> None:
+    """Geofence with its margin, no-fly zones with theirs, sub-regions and safety zones."""
+    local, s = plan.local, plan.settings
+    _outline(ax, local.geofence, color="black", lw=1.4, label="geofence")
+    if s.fence_margin_m > 0:
+        _outline(ax, local.geofence.buffer(-s.fence_margin_m), color="black", lw=0.7,
+                 ls="--", label=f"fence margin {s.fence_margin_m:g} m")
+    for k, zone in enumerate(local.nofly):
+        if s.nofly_margin_m > 0:
+            ax.add_patch(_patch(zone.buffer(s.nofly_margin_m), facecolor="none",
+                                edgecolor="tab:red", hatch="///", lw=0.6, alpha=0.6,
+                                label=f"no-fly margin {s.nofly_margin_m:g} m" if k == 0
+                                else None))
+        ax.add_patch(_patch(zone, facecolor="tab:red", edgecolor="darkred", alpha=0.45,
+                            lw=0.8, label="no-fly zone" if k == 0 else None))
+    regions = [_rect_xy(plan, r.rect) for r in plan.decomposition.subregions]
+    ax.add_collection(PolyCollection(regions, facecolor="none", edgecolor="0.6", lw=0.4,
+                                     label="sub-regions"))
+    zones = [_rect_xy(plan, z.rect) for z in safety_zones(plan)]
+    if zones:
+        ax.add_collection(PolyCollection(zones, facecolor="gold", edgecolor="darkgoldenrod",
+                                         alpha=0.25, lw=0.5, label="safety zones"))
+
+
+def draw_patrol(ax, plan: Plan, patrol: Patrol) -> None:
+    """Each sortie's chaotic legs in its colour, transitions dashed, home legs dotted."""
+    chaotic, colours, transitions, home_legs = [], [], [], []
+    for sortie in patrol.sorties:
+        segments = np.stack([sortie.xy[:-1], sortie.xy[1:]], axis=1)
+        is_chaotic, is_transition = leg_kinds(plan, sortie)
+        chaotic.append(segments[is_chaotic & ~is_transition])
+        colours += [SORTIE_COLOURS[(sortie.index - 1) % len(SORTIE_COLOURS)]] * int(
+            (is_chaotic & ~is_transition).sum())
+        transitions.append(segments[is_transition])
+        home_legs.append(segments[~is_chaotic])
+    width = 0.5 if sum(len(c) for c in chaotic) > 2000 else 0.9
+    ax.add_collection(LineCollection(_stack(chaotic), colors=colours, lw=width,
+                                     label="chaotic path (colour = sortie)"))
+    ax.add_collection(LineCollection(_stack(transitions), colors="black", lw=0.6 * width,
+                                     alpha=0.7, linestyles="--", label="transitions"))
+    ax.add_collection(LineCollection(_stack(home_legs), colors="0.25", lw=0.9,
+                                     linestyles=":", label="legs to/from home"))
+    hx, hy = patrol.home_xy
+    ax.plot([hx], [hy], marker="*", ms=14, color="tab:blue", mec="black", ls="none",
+            label="home" if patrol.home_source == "field" else "home (path start)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.9)
+    ax.set_title("field, sub-regions and sorties")
+
+
+def leg_kinds(plan: Plan, sortie: Sortie) -> tuple[np.ndarray, np.ndarray]:
+    """Per leg of a sortie: whether it is part of the chaotic path, and a transition step."""
+    legs = len(sortie.xy) - 1
+    end = np.arange(1, legs + 1)
+    is_chaotic = (end - 1 >= sortie.chaotic.start) & (end < sortie.chaotic.stop)
+    path_index = np.clip(sortie.path_first + end - sortie.chaotic.start, 0,
+                         len(plan.path.kind) - 1)
+    is_transition = is_chaotic & (plan.path.kind[path_index] == TRANSITION)
+    return is_chaotic, is_transition
+
+
+def draw_heat_map(ax, plan: Plan, patrol: Patrol) -> None:
+    """Legs passing through each swath-sized cell whose centre is free, over all sorties."""
+    counts, corners_x, corners_y = visit_grid(plan, patrol)
+    # The legs to and from home are flown by every sortie; capping the scale at the 98th
+    # percentile keeps the chaotic path's spread readable. Cells never passed are grey.
+    passed = counts.compressed()[counts.compressed() > 0]
+    top = max(2.0, float(np.percentile(passed, 98))) if len(passed) else 2.0
+    cmap = plt.get_cmap("viridis").with_extremes(under="0.82", over="orangered")
+    mesh = ax.pcolormesh(corners_x, corners_y, counts, cmap=cmap, vmin=1, vmax=top,
+                         shading="flat")
+    bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.8, extend="both",
+                             label="passes per cell (grey: none)")
+    bar.locator = MaxNLocator(integer=True)
+    bar.update_ticks()
+    _outline(ax, plan.local.geofence, color="black", lw=1.0)
+    for zone in plan.local.nofly:
+        ax.add_patch(_patch(zone, facecolor="tab:red", edgecolor="darkred", alpha=0.6, lw=0.6))
+    covered = patrol.coverage_after[-1] if patrol.sorties else 0.0
+    ax.set_title(f"passes per {plan.settings.swath_m:g} m cell: {covered:.1%} of the free "
+                 f"area covered")
+
+
+def visit_grid(plan: Plan, patrol: Patrol) -> tuple[np.ma.MaskedArray, np.ndarray, np.ndarray]:
+    """Visit counts on swath-sized cells (masked where the centre is not free), and the
+    cells' corners in local metres (the grid frame is rotated, so the cells are too).
+    """
+    grid, size = plan.grid, plan.settings.swath_m
+    rows, cols = grid.shape
+    ncols = max(1, math.ceil(cols * grid.resolution_m / size))
+    nrows = max(1, math.ceil(rows * grid.resolution_m / size))
+    counts = np.zeros(nrows * ncols, dtype=np.int64)
+    for sortie in patrol.sorties:
+        samples, leg = sample_polyline(sortie.uv, size / 4.0)
+        ci = np.clip(((samples[:, 0] - grid.origin_u) // size).astype(np.int64), 0, ncols - 1)
+        cj = np.clip(((samples[:, 1] - grid.origin_v) // size).astype(np.int64), 0, nrows - 1)
+        cells = np.unique(np.column_stack([leg, cj * ncols + ci]), axis=0)[:, 1]
+        counts += np.bincount(cells, minlength=nrows * ncols)
+    centre_u = grid.origin_u + (np.arange(ncols) + 0.5) * size
+    centre_v = grid.origin_v + (np.arange(nrows) + 0.5) * size
+    fi = np.clip(((centre_u - grid.origin_u) // grid.resolution_m).astype(np.int64), 0, cols - 1)
+    fj = np.clip(((centre_v - grid.origin_v) // grid.resolution_m).astype(np.int64), 0, rows - 1)
+    free = grid.free[np.ix_(fj, fi)]
+    edge_u = grid.origin_u + np.arange(ncols + 1) * size
+    edge_v = grid.origin_v + np.arange(nrows + 1) * size
+    mesh_u, mesh_v = np.meshgrid(edge_u, edge_v)
+    corners_x, corners_y = grid.to_local(mesh_u, mesh_v)
+    return np.ma.masked_array(counts.reshape(nrows, ncols), mask=~free), corners_x, corners_y
+
+
+def add_scale_bar(ax) -> None:
+    """A scale bar of a round length near a fifth of the axis width."""
+    low, high = ax.get_xlim()
+    target = (high - low) / 5.0
+    magnitude = 10 ** math.floor(math.log10(target))
+    length = max(step * magnitude for step in (1, 2, 5) if step * magnitude <= target)
+    label = f"{length / 1000:g} km" if length >= 1000 else f"{length:g} m"
+    ax.add_artist(AnchoredSizeBar(ax.transData, length, label, "lower right", pad=0.5,
+                                  frameon=True, size_vertical=(high - low) / 200.0))
+
+
+def _stack(parts: list[np.ndarray]) -> np.ndarray:
+    parts = [p for p in parts if len(p)]
+    return np.concatenate(parts) if parts else np.zeros((0, 2, 2))
+
+
+def _rect_xy(plan: Plan, rect: Rect) -> np.ndarray:
+    u = np.array([rect.u0, rect.u1, rect.u1, rect.u0])
+    v = np.array([rect.v0, rect.v0, rect.v1, rect.v1])
+    return np.column_stack(plan.grid.to_local(u, v))
+
+
+def _outline(ax, polygon, **style) -> None:
+    """The boundary of a (multi)polygon as one line artist per ring."""
+    label = style.pop("label", None)
+    for k, ring in enumerate(_rings(polygon)):
+        ax.plot(*np.asarray(ring.coords).T, label=label if k == 0 else None, **style)
+
+
+def _patch(polygon, **style) -> PathPatch:
+    """A (multi)polygon with holes as one patch."""
+    vertices, codes = [], []
+    for ring in _rings(polygon):
+        coords = np.asarray(ring.coords)[:, :2]
+        vertices.append(coords)
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(coords) - 2) + [MplPath.CLOSEPOLY]
+    if not vertices:
+        return PathPatch(MplPath(np.zeros((1, 2))), **style)
+    return PathPatch(MplPath(np.concatenate(vertices), codes), **style)
+
+
+def _rings(polygon) -> list:
+    parts = shapely.get_parts(polygon)
+    rings = []
+    for part in parts:
+        if part.is_empty or part.geom_type != "Polygon":
+            continue
+        rings.append(part.exterior)
+        rings.extend(part.interiors)
+    return rings

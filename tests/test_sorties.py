@@ -1,0 +1,125 @@
+"""Sorties: within the vehicle's storage and battery, safe end to end, continuing the path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from chaosmission.errors import PlanningError
+from chaosmission.metrics import covered_cells
+from chaosmission.mission import MissionSettings
+from chaosmission.pipeline import PlanSettings, plan_field
+from chaosmission.projection import LocalField
+from chaosmission.safety import check_path
+from chaosmission.sorties import RTL_RETURN_ALT_M, SortieError, SortieLimits, plan_sorties
+from tests.conftest import PAPER_FRAME, random_fields
+
+
+def _check_patrol(plan, patrol, limits):
+    home = np.array(patrol.home_xy)
+    for k, sortie in enumerate(patrol.sorties):
+        assert sortie.index == k + 1
+        assert sortie.items <= limits.max_items
+        assert sortie.flight_time_s <= limits.endurance_min * 60 + 1e-6
+        np.testing.assert_allclose(sortie.xy[0], home, atol=1e-6)
+        np.testing.assert_allclose(sortie.xy[-1], home, atol=1e-6)
+        check_path(sortie.xy, plan.local, plan.settings.fence_margin_m,
+                   plan.settings.nofly_margin_m)
+        chaotic = sortie.uv[sortie.chaotic]
+        np.testing.assert_array_equal(chaotic, plan.path.uv[sortie.path_first:sortie.path_last + 1])
+    for before, after in zip(patrol.sorties, patrol.sorties[1:], strict=False):
+        assert after.path_first == before.path_last + 1
+        assert after.coverage_after >= before.coverage_after
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(field=random_fields(), max_items=st.integers(8, 80), endurance=st.floats(1.5, 8),
+       speed=st.floats(2, 12), firmware=st.sampled_from(["px4", "ardupilot"]),
+       end=st.sampled_from(["land", "rtl", "loiter"]))
+def test_no_sortie_exceeds_a_limit_and_every_sortie_passes_the_gate(
+        field, max_items, endurance, speed, firmware, end):
+    try:
+        plan = plan_field(field, PlanSettings(seed=5, n1=150, resolution_m=2.0))
+    except PlanningError:
+        assume(False)
+    limits = SortieLimits(max_items=max_items, endurance_min=endurance)
+    mission = MissionSettings(speed_m_s=speed, firmware=firmware, end=end, altitude_m=20)
+    try:
+        patrol = plan_sorties(plan, limits, mission)
+    except SortieError as exc:
+        assert "sub-region" in str(exc)
+        return
+    _check_patrol(plan, patrol, limits)
+    assert patrol.sorties[-1].path_last == len(plan.path.uv) - 1
+    assert patrol.stopped_by == "path end"
+
+
+def _walled_field() -> LocalField:
+    """Home bottom-left; a wall in the middle that only a detour over its top gets around."""
+    wall = shapely.box(140, 0, 160, 75)
+    return LocalField(PAPER_FRAME, shapely.box(0, 0, 300, 120), (wall,), (20.0, 20.0))
+
+
+def test_rtl_is_only_used_where_the_straight_line_home_is_safe():
+    plan = plan_field(_walled_field(), PlanSettings(seed=11, n1=400))
+    patrol = plan_sorties(plan, SortieLimits(max_items=25, endurance_min=10),
+                          MissionSettings(end="rtl"))
+    _check_patrol(plan, patrol, SortieLimits(max_items=25, endurance_min=10))
+    wall = plan.local.nofly[0].buffer(plan.settings.nofly_margin_m)
+    used = set()
+    for sortie in patrol.sorties:
+        last = sortie.xy[sortie.chaotic.stop - 1]
+        crosses = shapely.LineString([last, patrol.home_xy]).intersects(wall)
+        assert sortie.end_used == ("land" if crosses else "rtl")
+        assert sortie.end_action == "rtl"
+        used.add(sortie.end_used)
+        if sortie.end_used == "rtl":
+            np.testing.assert_allclose(sortie.xy[-2], last)
+            # PX4 climbs to its 60 m RTL_RETURN_ALT first, and descends from there.
+            assert sortie.flight_time_s == pytest.approx(
+                sortie.length_m / 8 + RTL_RETURN_ALT_M["px4"] * (1 / 2.5 + 1 / 1.0))
+    assert used == {"land", "rtl"}
+
+
+def test_the_budget_stops_the_patrol():
+    plan = plan_field("missions/farm.geojson", PlanSettings(seed=4))
+    full = plan_sorties(plan)
+    budget_km = full.total_length_m / 1000 / 2
+    patrol = plan_sorties(plan, SortieLimits(budget_km=budget_km))
+    assert patrol.stopped_by == "budget"
+    assert patrol.total_length_m <= budget_km * 1000
+    assert patrol.sorties[-1].path_last < full.sorties[-1].path_last
+    far_start = plan_field(_walled_field(), PlanSettings(seed=3, start_xy=(250.0, 100.0)))
+    with pytest.raises(SortieError, match=r"budget 0.01 km is less than .* sub-region \d+"):
+        plan_sorties(far_start, SortieLimits(budget_km=0.01))
+
+
+def test_a_region_out_of_reach_is_named_with_its_distance():
+    plan = plan_field(_walled_field(), PlanSettings(seed=11, n1=100))
+    with pytest.raises(SortieError, match=r"sub-region \d+ \(path waypoint \d+\) is [\d.]+ km"):
+        plan_sorties(plan, SortieLimits(endurance_min=0.9), MissionSettings(speed_m_s=2,
+                                                                            altitude_m=20))
+    with pytest.raises(SortieError, match="mission items"):
+        plan_sorties(plan, SortieLimits(max_items=5), MissionSettings(firmware="ardupilot"))
+
+
+def test_without_home_the_path_start_is_home_and_said_so():
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (shapely.box(30, 30, 70, 70),))
+    plan = plan_field(field, PlanSettings(seed=2))
+    patrol = plan_sorties(plan)
+    assert "path start" in patrol.home_source
+    grid_home = plan.grid.to_grid_frame(*patrol.home_xy)
+    np.testing.assert_allclose(np.ravel(grid_home), plan.path.uv[0], atol=1e-9)
+
+
+def test_coverage_after_the_last_sortie_is_that_of_the_whole_flown_path():
+    plan = plan_field("missions/farm.geojson", PlanSettings(seed=8))
+    patrol = plan_sorties(plan)
+    flown = np.vstack([s.uv for s in patrol.sorties])
+    exact = covered_cells(plan.grid, flown, plan.settings.swath_m).sum() / plan.grid.free.sum()
+    assert patrol.coverage_after[-1] == pytest.approx(exact, abs=1e-4)
+    added = sum(s.coverage_added for s in patrol.sorties)
+    assert added == pytest.approx(patrol.coverage_after[-1])
