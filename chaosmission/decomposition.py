@@ -22,6 +22,7 @@ sub-region) and the one with the fewest sub-regions wins, the paper's on a tie.
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
 from dataclasses import dataclass
 
@@ -123,18 +124,19 @@ class Decomposition:
         return self.portals[(a, b) if a < b else (b, a)]
 
     def region_of(self, u: float, v: float) -> int:
-        """The id of the sub-region containing grid-frame point (u, v)."""
+        """The id of a sub-region containing grid-frame point (u, v).
+
+        A point on a cell edge (a lap along a sub-region's side, a corner) belongs to the
+        cells on both sides; the first free one is taken.
+        """
         g = self.grid
-        i = int(np.floor((u - g.origin_u) / g.resolution_m))
-        j = int(np.floor((v - g.origin_v) / g.resolution_m))
         rows, cols = g.shape
-        # A point on the far edge of the grid belongs to the last cell.
-        i = cols - 1 if i == cols and u <= g.origin_u + cols * g.resolution_m else i
-        j = rows - 1 if j == rows and v <= g.origin_v + rows * g.resolution_m else j
-        label = int(self.labels[j, i]) if 0 <= i < cols and 0 <= j < rows else -1
-        if label < 0:
-            raise KeyError(f"point ({u:.2f}, {v:.2f}) is not in any sub-region")
-        return label
+        fi, fj = (u - g.origin_u) / g.resolution_m, (v - g.origin_v) / g.resolution_m
+        for i in dict.fromkeys((math.floor(fi), math.ceil(fi) - 1)):
+            for j in dict.fromkeys((math.floor(fj), math.ceil(fj) - 1)):
+                if 0 <= i < cols and 0 <= j < rows and self.labels[j, i] >= 0:
+                    return int(self.labels[j, i])
+        raise KeyError(f"point ({u:.2f}, {v:.2f}) is not in any sub-region")
 
     @property
     def labels(self) -> np.ndarray:

@@ -51,14 +51,14 @@ from chaosmission.decomposition import Decomposition, Rect, SubRegion
 from chaosmission.grid import Grid
 from chaosmission.swath import capsule_cells
 
-DEFAULT_CANDIDATES = 8
+DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by later loops) once less than
 # this share of the cells its waypoints can reach is uncovered: the last few cells cost the
 # most flight, and the completion phase covers them with short legs.
-REVISIT_SHARE = float(__import__("os").environ.get("RS", "0.03"))
+REVISIT_SHARE = 0.03
 # A draw is flown only if its best candidate adds at least this share of fresh ground's new
 # cells per metre; after PATIENCE draws in a row that do not, the sub-region is left.
-LEAVE_BELOW = float(__import__("os").environ.get("LB", "0.25"))
+LEAVE_BELOW = 0.25
 PATIENCE = 3
 BAR_DECAY = 0.7
 MAX_GUIDED_LOOPS = 20
@@ -90,6 +90,10 @@ class KeyedOrbits:
         y = np.mod(y + x, TWO_PI)
         self.states = np.column_stack([x, y])
         return self.states
+
+    def uniform(self) -> float:
+        """A secret uniform number in [0, 1) from the PRF."""
+        return self._fresh()[0] / TWO_PI
 
     def coin(self) -> bool:
         """A secret fair coin from the PRF."""
@@ -156,7 +160,8 @@ class GuidedPolicy:
 
     def __init__(self, grid: Grid, swath_m: float, key: bytes, candidates: int = DEFAULT_CANDIDATES,
                  k: float = DEFAULT_K, perimeter: bool = True,
-                 until_coverage: float | None = None) -> None:
+                 until_coverage: float | None = None, warp: bool = True,
+                 sharpness: float | None = None, length_power: float = 1.0) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
         self.margin = swath_m / 2.0
@@ -168,6 +173,9 @@ class GuidedPolicy:
         self.leave_below = LEAVE_BELOW
         self._loops = 0
         self.lap = perimeter
+        self.warp = warp
+        self.sharpness = sharpness
+        self.length_power = length_power
         self.until = until_coverage
         self.last: Point = (math.nan, math.nan)
         self._reach_cache: dict[Rect, np.ndarray] = {}
@@ -188,16 +196,33 @@ class GuidedPolicy:
         a swath) and its new cells per metre.
         """
         states = self.orbits.advance()
+        if self.warp:  # arcsine warp: waypoints crowd towards the edges, as in Li et al.
+            states = np.pi * (1.0 - np.cos(states / 2.0))
         # A collapsed side has scale 0 in Eq. 3: the candidates then lie on the centre line.
         affine = AffineMap.onto(interior(rect, self.margin if margin is None else margin))
         points = np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
-        lengths = np.hypot(*(points - np.asarray(self.last)).T)
-        return points, self.raster.gains(self.last, points) / np.maximum(lengths, self.min_leg)
+        return points, self._score(points)
+
+    def _score(self, points: np.ndarray) -> np.ndarray:
+        """New cells per metre of each leg from the current point (legs shorter than a
+        swath count as a swath long), or per metre ** ``length_power``."""
+        lengths = np.maximum(np.hypot(*(points - np.asarray(self.last)).T), self.min_leg)
+        return self.raster.gains(self.last, points) / lengths**self.length_power
 
     def _take(self, points: np.ndarray, score: np.ndarray) -> Point:
-        best = int(np.argmax(score))
+        best = self._pick(score)
         self.orbits.rekey(best)
         return self._fly((float(points[best, 0]), float(points[best, 1])))
+
+    def _pick(self, score: np.ndarray) -> int:
+        """The best candidate, or with ``sharpness`` set a secret draw with weights
+        score ** sharpness (the best stays likeliest, but an observer cannot tell which)."""
+        if self.sharpness is None or not score.max() > 0:
+            return int(np.argmax(score))
+        weights = (score / score.max()) ** self.sharpness
+        coin = self.orbits.uniform()
+        return int(min(np.searchsorted(np.cumsum(weights) / weights.sum(), coin),
+                       len(score) - 1))
 
     def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
         """Half a swath inside a side that borders blocked cells, 0 on a side between free
@@ -320,7 +345,5 @@ class GuidedPolicy:
             nearest = np.argmin(np.hypot(centres[None, :, 0] - keyed[:, None, 0],
                                          centres[None, :, 1] - keyed[:, None, 1]), axis=1)
             targets = centres[nearest]
-            lengths = np.hypot(*(targets - np.asarray(self.last)).T)
-            score = self.raster.gains(self.last, targets) / np.maximum(lengths, self.min_leg)
-            points.append(self._take(targets, score))
+            points.append(self._take(targets, self._score(targets)))
         return np.array(points).reshape(-1, 2)

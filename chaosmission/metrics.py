@@ -19,10 +19,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt
+from scipy.ndimage import distance_transform_edt, label
 from scipy.spatial import cKDTree
 
-from chaosmission.coverage import TRANSITION, CoveragePath
+from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.grid import Grid
 from chaosmission.swath import capsule_cells
 
@@ -45,6 +45,8 @@ class Metrics:
     nt: int
     max_transition_steps: int
     transition_share: float
+    completion_length_m: float
+    surveillance: Surveillance
 
 
 def sample_polyline(uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -111,8 +113,8 @@ def path_length(uv: np.ndarray) -> float:
     return float(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T).sum()) if len(uv) > 1 else 0.0
 
 
-def measure(grid: Grid, path: CoveragePath, swath_m: float) -> Metrics:
-    """All metrics of a coverage path."""
+def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) -> Metrics:
+    """All metrics of a coverage path (``speed_m_s`` turns lengths into flight time)."""
     if not swath_m > 0:
         raise ValueError(f"swath_m must be positive, got {swath_m}")
     uv = path.uv
@@ -120,7 +122,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float) -> Metrics:
     length = float(leg_lengths.sum())
     in_transition = path.kind[1:] == TRANSITION
     free_cells = int(grid.free.sum())
-    covered = int(covered_cells(grid, uv, swath_m).sum())
+    covered_mask = covered_cells(grid, uv, swath_m)
+    covered = int(covered_mask.sum())
     visits = visit_counts(grid, uv, swath_m)
     mean = visits.mean() if len(visits) else 0.0
     return Metrics(
@@ -134,6 +137,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float) -> Metrics:
         nt=path.nt,
         max_transition_steps=path.max_transition_steps,
         transition_share=float(leg_lengths[in_transition].sum() / length) if length else 0.0,
+        completion_length_m=float(leg_lengths[path.kind[1:] == COMPLETION].sum()),
+        surveillance=surveillance(grid, uv, swath_m, speed_m_s, covered_mask),
     )
 
 
@@ -165,3 +170,93 @@ def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
         needed = math.ceil(level * len(first))
         out.append(float(ends[legs[needed - 1]]) if 0 < needed <= len(legs) else math.nan)
     return out
+
+
+def flown_coverage(plan, lon: np.ndarray, lat: np.ndarray) -> float:
+    """Covered share of the plan's free cells by a flown track given in lon/lat degrees
+    (e.g. a vehicle's reported positions), with the plan's swath."""
+    x, y = plan.local.frame.to_local(np.asarray(lon, float), np.asarray(lat, float))
+    u, v = plan.grid.to_grid_frame(x, y)
+    covered = covered_cells(plan.grid, np.column_stack([u, v]), plan.settings.swath_m)
+    return float(covered.sum() / plan.grid.free.sum())
+
+
+@dataclass(frozen=True)
+class Surveillance:
+    """What a patrol looks like from one spot on the ground.
+
+    A pass over a cell is a run of consecutive legs whose swath covers its centre; the
+    revisit interval is the flight time between the starts of two passes (at ``speed``).
+    """
+
+    revisit_mean_min: float | None
+    revisit_max_min: float | None
+    cells_revisited_share: float
+    largest_gap_m2: float
+    coverage_curve: tuple[float, ...]
+
+
+def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, speed_m_s: float,
+                 covered: np.ndarray | None = None) -> Surveillance:
+    """Revisit intervals, the largest never-covered patch and the coverage curve (coverage
+    after each tenth of the path's length)."""
+    uv = np.asarray(uv, float)
+    covered = covered_cells(grid, uv, swath_m) if covered is None else covered
+    gap_labels, count = label(grid.free & ~covered)
+    largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))]) if len(
+        uv) > 1 else np.zeros(1)
+    mean, worst, revisited = _revisits(grid, uv, swath_m, cum / speed_m_s / 60.0)
+    first = first_cover_leg(grid, uv, swath_m)[grid.free]
+    reached = np.where(first >= 0, cum[np.maximum(first, 0) + 1], np.inf)
+    curve = tuple(float((reached <= cum[-1] * k / 10).mean()) for k in range(1, 11))
+    return Surveillance(mean, worst, revisited, largest * grid.cell_area_m2, curve)
+
+
+def _revisits(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
+              ) -> tuple[float | None, float | None, float]:
+    """(mean over cells of their mean revisit interval, largest interval, share of free
+    cells passed over at least twice), streaming the legs in batches."""
+    cells = grid.free.size
+    last_leg = np.full(cells, -2, dtype=np.int64)
+    last_pass = np.full(cells, np.nan)
+    total = np.zeros(cells)
+    gaps = np.zeros(cells, dtype=np.int64)
+    worst = np.zeros(cells)
+    cols = grid.shape[1]
+    for lo in range(0, max(len(uv) - 1, 0), LEG_BATCH):
+        hi = min(lo + LEG_BATCH, len(uv) - 1)
+        leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
+        leg = leg + lo
+        cell = row * cols + col
+        order = np.lexsort((leg, cell))
+        cell, leg = cell[order], leg[order]
+        head = np.ones(len(cell), dtype=bool)
+        head[1:] = cell[1:] != cell[:-1]
+        previous = np.empty_like(leg)
+        previous[1:] = leg[:-1]
+        previous[head] = last_leg[cell[head]]
+        starts = leg - previous > 1
+        pass_cell, pass_time = cell[starts], minutes[leg[starts]]
+        first_of_cell = np.ones(len(pass_cell), dtype=bool)
+        first_of_cell[1:] = pass_cell[1:] != pass_cell[:-1]
+        before = np.empty_like(pass_time)
+        before[1:] = pass_time[:-1]
+        before[first_of_cell] = last_pass[pass_cell[first_of_cell]]
+        interval = pass_time - before
+        known = ~np.isnan(interval)
+        np.add.at(total, pass_cell[known], interval[known])
+        np.add.at(gaps, pass_cell[known], 1)
+        np.maximum.at(worst, pass_cell[known], interval[known])
+        tail = np.ones(len(cell), dtype=bool)
+        tail[:-1] = cell[1:] != cell[:-1]
+        last_leg[cell[tail]] = leg[tail]
+        pass_tail = np.ones(len(pass_cell), dtype=bool)
+        pass_tail[:-1] = pass_cell[1:] != pass_cell[:-1]
+        last_pass[pass_cell[pass_tail]] = pass_time[pass_tail]
+    free = grid.free.ravel()
+    seen = free & (gaps > 0)
+    if not seen.any():
+        return None, None, 0.0
+    return (float((total[seen] / gaps[seen]).mean()), float(worst[seen].max()),
+            float(seen.sum() / free.sum()))

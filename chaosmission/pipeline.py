@@ -69,6 +69,7 @@ class PlanSettings:
     decomposition: str = "best"
     seed: int | None = None
     start_xy: tuple[float, float] | None = None
+    speed_m_s: float = 8.0
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,8 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
     gate = _timed(timings, "safety_gate", lambda: check_path(
         xy, local, settings.fence_margin_m, settings.nofly_margin_m))
-    metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m))
+    metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
+                                                         settings.speed_m_s))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                 gate, timings)

@@ -57,10 +57,12 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
     minx, miny, maxx, maxy = plan.local.geofence.bounds
     aspect = (maxy - miny) / max(maxx - minx, 1e-9)
     height = float(np.clip(5.6 * aspect + 1.4, 4.0, 11.0))
-    figure, (field_ax, heat_ax) = plt.subplots(1, 2, figsize=(15, height), layout="constrained")
+    figure, (field_ax, heat_ax, curve_ax) = plt.subplots(
+        1, 3, figsize=(20, height), layout="constrained", width_ratios=(1, 1, 0.55))
     draw_field(field_ax, plan)
     draw_patrol(field_ax, plan, patrol)
     draw_heat_map(heat_ax, plan, patrol)
+    draw_coverage_curve(curve_ax, plan)
     for ax in (field_ax, heat_ax):
         ax.set_aspect("equal")
         ax.set_xlabel("east (m)")
@@ -74,6 +76,22 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
                     f"{patrol.total_length_m / 1000:.1f} km, "
                     f"seed {seed[:12]}{'...' if len(seed) > 12 else ''}")
     return figure
+
+
+def draw_coverage_curve(ax, plan: Plan) -> None:
+    """Coverage of the free cells after each tenth of the planned path."""
+    curve = plan.metrics.surveillance.coverage_curve
+    tenths = np.arange(0, len(curve) + 1) / len(curve)
+    km = tenths * plan.metrics.path_length_m / 1000
+    ax.plot(km, [0.0, *curve], marker="o", color="tab:blue")
+    ax.set_ylim(0, 1.02)
+    ax.set_xlabel("path flown (km)")
+    ax.set_ylabel("free area covered")
+    ax.grid(alpha=0.3)
+    watch = plan.metrics.surveillance
+    revisit = ("" if watch.revisit_mean_min is None else
+               f"\nrevisit mean {watch.revisit_mean_min:.1f} min, max {watch.revisit_max_min:.1f}")
+    ax.set_title(f"coverage curve: {curve[-1]:.1%}{revisit}")
 
 
 def _padded(limits: tuple[float, float], share: float = 0.04) -> tuple[float, float]:

@@ -49,6 +49,7 @@ from mavsdk.asyncio.system import System
 from pymavlink import mavutil
 
 from chaosmission.errors import (
+    ChaosmissionError,
     ConnectionFailed,
     LinkLost,
     LinkTimeout,
@@ -110,6 +111,14 @@ class LinkSettings:
     connect_timeout_s: float = 10.0
     #: Times a transfer is tried while the vehicle is still heard (see VehicleSession).
     attempts: int = 3
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.connect_timeout_s) and self.connect_timeout_s > 0):
+            raise ChaosmissionError(
+                f"--connect-timeout-s must be a positive number, not {self.connect_timeout_s}"
+            )
+        if self.attempts < 1:
+            raise ChaosmissionError(f"transfer attempts must be at least 1, not {self.attempts}")
 
     @property
     def effective_timeout_s(self) -> float:
@@ -532,7 +541,7 @@ class VehicleSession:
             if limit is not None and len(stage.items) > limit:
                 raise VehicleMismatch(
                     f"{source}: the {stage.noun} has {len(stage.items)} items but the vehicle "
-                    f"at {self.settings.url} stores at most {limit}; plan shorter sorties"
+                    f"at {self.settings.url} stores at most {limit}; plan it within that limit"
                 )
 
     def _stage_limit_s(self, stage: Stage) -> float:
@@ -731,9 +740,9 @@ class VehicleSession:
             reason = f"mavsdk reports {result.name}"
         seq = self.watch.last_request_seq(stage.mission_type)
         uploading_item = seq is not None and doing == "uploading"
-        what = f"{stage.noun} item {seq}" if uploading_item else stage.noun
+        what = f"{stage.noun} item {seq}" if uploading_item else f"the {stage.noun}"
         return MissionRejected(
-            f"the vehicle at {self.settings.url} refused {doing} the {what}: {reason}; "
+            f"the vehicle at {self.settings.url} rejected {what} while {doing}: {reason}; "
             f"{consequence}"
         )
 

@@ -128,3 +128,14 @@ def test_best_prefers_roomy_rectangles_on_slanted_fields():
     assert max(b[3] - b[1] for b in rows) <= 2  # the paper's merge: strips of one or two rows
     big = [b for b in candidates["largest_first"] if min(b[2] - b[0], b[3] - b[1]) >= 10]
     assert sum((b[2] - b[0]) * (b[3] - b[1]) for b in big) >= 0.75 * free.sum()
+
+
+def test_points_on_cell_edges_belong_to_the_free_side(paper_field):
+    grid = rasterize(paper_field, 1.0, 0.0, 0.0, 0.0)
+    parts = decompose(grid)
+    top = parts.region_of(50.0, 100.0)  # on the fence's top edge
+    assert parts.subregions[top].rect.v1 == 100.0
+    assert parts.subregions[parts.region_of(30.0, 50.0)].rect.u1 == 30.0  # obstacle's edge
+    assert parts.region_of(70.0, 70.0) >= 0  # obstacle's corner
+    with pytest.raises(KeyError):
+        parts.region_of(50.0, 50.0)  # inside the obstacle

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import json
 import math
 import sys
 from dataclasses import dataclass
@@ -240,8 +241,23 @@ def coverage_line(sortie: Sortie, track: FlownTrack) -> str:
     from chaosmission.metrics import flown_coverage
 
     flown = flown_coverage(sortie.plan, track.lon, track.lat)
-    planned = sortie.plan.metrics.coverage_fraction
+    planned = planned_coverage(sortie)
+    of_sortie = f" for sortie {sortie.number} of {sortie.count}" if sortie.count > 1 else ""
     return (
         f"coverage flown {flown:.1%} (from {len(track.lat)} reported positions) vs planned "
-        f"{planned:.1%} at swath {sortie.plan.metrics.swath_m:g} m"
+        f"{planned:.1%}{of_sortie} at swath {sortie.plan.metrics.swath_m:g} m"
     )
+
+
+def planned_coverage(sortie: Sortie) -> float:
+    """Return the coverage the sortie was planned to add (the whole plan's for one sortie).
+
+    With several sorties the plan folder's report.json says what each one adds; the
+    flown figure of a later sortie can exceed it, as it also counts ground covered before.
+    """
+    report_path = sortie.path.parent / "report.json"
+    if sortie.count > 1 and report_path.is_file():
+        sorties = json.loads(report_path.read_text()).get("sorties", [])
+        if len(sorties) >= sortie.number:
+            return float(sorties[sortie.number - 1]["coverage_added"])
+    return float(sortie.plan.metrics.coverage_fraction)

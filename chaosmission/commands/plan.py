@@ -66,7 +66,7 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help="grid rotation in degrees, or 'auto' to align it with the field")
     g.add_argument("--decomposition", default="best",
                    choices=["best", "paper", "top_bottom", "bottom_top", "left_right",
-                            "right_left", "greedy_rows", "greedy_columns"],
+                            "right_left", "greedy_rows", "greedy_columns", "largest_first"],
                    help="sub-region decomposition: fewest sub-regions over all methods (best), "
                         "over the paper's four merge directions (paper), or one by name")
     g.add_argument("--method", choices=["guided", "paper"], default="guided",
@@ -107,6 +107,7 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
         nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
         decomposition=args.decomposition, seed=args.seed,
+        speed_m_s=getattr(args, "speed_m_s", PlanSettings.speed_m_s),
     )
 
 

@@ -71,6 +71,8 @@ def folder_summary(folder: Path) -> dict[str, Any]:
         "mission": report.get("mission"),
         "patrol": report.get("patrol"),
         "sorties": report.get("sorties", []),
+        "method": report.get("method"),
+        "surveillance": report.get("surveillance"),
     }
 
 
@@ -97,6 +99,14 @@ def folder_text(summary: dict[str, Any]) -> str:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
                      f"{_percent(path['coverage_fraction'])} at a {path['swath_m']:g} m swath")
+    watch = summary.get("surveillance")
+    if watch and watch.get("revisit_mean_min") is not None:
+        curve = " ".join(f"{c:.0%}" for c in watch["coverage_curve"])
+        lines.append(f"  surveillance ({summary.get('method')} method, at "
+                     f"{watch['speed_m_s']:g} m/s): revisit every {watch['revisit_mean_min']:.1f} "
+                     f"min on average, at worst {watch['revisit_max_min']:.1f} min; largest "
+                     f"never-covered patch {watch['largest_gap_m2']:.0f} m2")
+        lines.append(f"  coverage after each tenth of the path: {curve}")
     fit = summary["fence_fit"]
     if fit:
         lines.append(f"  fence: {fit['vertices_before']} -> {fit['vertices_after']} vertices, "

@@ -26,6 +26,7 @@ from chaosmission.commands.plan import add_plan_options, plan_into
 from chaosmission.errors import FieldError, SafetyViolation
 from chaosmission.exports import add_mission_options
 from chaosmission.items import MissionBundle
+from chaosmission.pipeline import Plan
 from chaosmission.qgc_plan import read_plan
 from chaosmission.safety import check_bundle
 from chaosmission.upload import (
@@ -55,8 +56,8 @@ class Sortie:
     number: int
     count: int
     bundle: MissionBundle
-    #: The :class:`chaosmission.pipeline.Plan`, only when this run planned the field.
-    plan: object | None = None
+    #: The plan, only when this run planned the field itself.
+    plan: Plan | None = None
 
 
 def add_link_options(parser: argparse.ArgumentParser) -> None:
@@ -149,8 +150,8 @@ def summary_line(sortie: Sortie, report: UploadReport) -> str:
     counts = report.item_counts
     return (
         f"verified on {report.url} ({report.firmware}): {sortie.path} (sortie {sortie.number} "
-        f"of {sortie.count}): {counts['mission']} mission items, {counts['geofence']} "
-        f"geofence items, {counts['rally points']} rally points read back identical; mission "
+        f"of {sortie.count}): {counts['mission']} mission, {counts['geofence']} geofence and "
+        f"{counts['rally points']} rally items read back identical; mission "
         f"upload {report.mission_upload_s:.2f} s ({report.mission_items_per_s:.0f} items/s)"
     )
 
@@ -168,7 +169,8 @@ class ItemBar:
             return
         if self._bar is None:
             self._bar = tqdm(total=total, desc=f"uploading {stage}", unit="item", file=sys.stderr)
-        self._bar.update(done - self._bar.n)
+        self._bar.n = done  # may go back to 0 when a lossy link makes the upload start over
+        self._bar.refresh()
 
     def note(self, text: str) -> None:
         """Print a warning line on stderr without breaking the bar."""
@@ -232,7 +234,7 @@ def sortie_files(folder: Path) -> dict[int, Path]:
     return found
 
 
-def plan_here(args: argparse.Namespace, field: Path, say: Say) -> tuple[object, Path]:
+def plan_here(args: argparse.Namespace, field: Path, say: Say) -> tuple[Plan, Path]:
     """Plan ``field`` into ``--out`` or a new timestamped folder, and say where it went."""
     out = args.out if args.out is not None else new_out_dir(DEFAULT_OUT_ROOT)
     args.field = str(field)

@@ -1,0 +1,170 @@
+"""Shared pieces of the coverage and predictability benchmarks: fields and baselines.
+
+Every method is measured on the same grid with the same yardstick: the path length at
+which a coverage level is first reached, plus the safe leg back home from that point
+(the return is part of what a drone flies), as a multiple of the lawnmower ideal A / w.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from chaosmission.coverage import cover
+from chaosmission.decomposition import Rect, SubRegion
+from chaosmission.metrics import first_cover_leg, path_length
+from chaosmission.pipeline import Plan, PlanSettings, plan_field
+from chaosmission.projection import LocalField, LocalFrame
+from chaosmission.routing import route
+
+REPO = Path(__file__).resolve().parents[1]
+LEVELS = (0.90, 0.95, 0.99)
+FRAME = LocalFrame(8.55, 47.40)
+
+
+@dataclass(frozen=True)
+class Case:
+    """A field to measure on, with the swath and margins it is measured with."""
+
+    name: str
+    field: str | LocalField
+    swath_m: float
+    margins: tuple[float, float]
+
+
+def square_case() -> Case:
+    """The issue's square: 100 m x 100 m, 5 m swath, 1 m cells, no margins."""
+    return Case("square", LocalField(FRAME, shapely.box(0, 0, 100, 100), (), None), 5.0,
+                (0.0, 0.0))
+
+
+def random_case(seed: int) -> Case:
+    """A 300 m x 200 m field with four random no-fly zones, 10 m swath, default margins."""
+    rng = np.random.default_rng(seed)
+    zones: list[shapely.Polygon] = []
+    while len(zones) < 4:
+        cx, cy = rng.uniform([40, 40], [260, 160])
+        w, h = rng.uniform(10, 40, 2)
+        zone = shapely.affinity.rotate(shapely.box(cx - w, cy - h / 2, cx + w, cy + h / 2),
+                                       rng.uniform(0, 90))
+        if all(zone.distance(z) > 30 for z in zones):
+            zones.append(zone)
+    field = LocalField(FRAME, shapely.box(0, 0, 300, 200), tuple(zones), (20.0, 20.0))
+    return Case(f"random-{seed}", field, 10.0, (5.0, 10.0))
+
+
+def mission_cases() -> list[Case]:
+    """Every example field in missions/, 10 m swath, default margins."""
+    return [Case(p.stem, str(p), 10.0, (5.0, 10.0))
+            for p in sorted((REPO / "missions").glob("*.geojson"))]
+
+
+def settings(case: Case, **kwargs) -> PlanSettings:
+    """PlanSettings for a case (seed and method options from ``kwargs``)."""
+    return PlanSettings(swath_m=case.swath_m, fence_margin_m=case.margins[0],
+                        nofly_margin_m=case.margins[1], **kwargs)
+
+
+def lengths_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = True
+                      ) -> list[float]:
+    """Per level, the length flown until it is reached plus the safe leg home from there
+    (the straight line when not ``routed``: the lawnmower's points may lie on the free
+    region's edge, outside every sub-region), as a multiple of A / w (nan where the path
+    never reaches the level)."""
+    grid, swath = plan.grid, plan.settings.swath_m
+    first = first_cover_leg(grid, uv, swath)[grid.free]
+    ends = np.cumsum(np.hypot(*np.diff(uv, axis=0).T))
+    legs = np.sort(first[first >= 0])
+    ideal = grid.free_area_m2 / swath
+    out = []
+    for level in levels:
+        needed = math.ceil(level * len(first))
+        if needed > len(legs):
+            out.append(math.nan)
+            continue
+        leg = int(legs[needed - 1])
+        home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
+            uv[0]]
+        back = path_length(np.vstack([uv[leg + 1], home]))
+        out.append((float(ends[leg]) + back) / ideal)
+    return out
+
+
+class UniformPolicy:
+    """Uniform random waypoints in each rectangle (a yardstick, not a patrol method)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+
+    def _point(self, rect: Rect) -> tuple[float, float]:
+        return (float(self.rng.uniform(rect.u0, rect.u1)), float(self.rng.uniform(rect.v0,
+                                                                               rect.v1)))
+
+    def begin(self, start):  # noqa: D102
+        pass
+
+    def perimeter(self, rect, point):  # noqa: D102
+        return np.empty((0, 2))
+
+    def cover(self, rect, point, n):  # noqa: D102
+        return np.array([self._point(rect) for _ in range(n)]).reshape(-1, 2)
+
+    def step(self, rect, point):  # noqa: D102
+        return self._point(rect)
+
+    def done(self):  # noqa: D102
+        return False
+
+    def progress(self):  # noqa: D102
+        return 0.0
+
+    def revisit(self, decomposition, targets):  # noqa: D102
+        return None
+
+    def unfinished(self, decomposition):  # noqa: D102
+        return []
+
+    def complete(self, region: SubRegion, point):  # noqa: D102
+        return np.empty((0, 2))
+
+
+def uniform_path(plan: Plan, n1: int, seed: int) -> np.ndarray:
+    """Uniform random waypoints through the paper's connected-path, from the plan's start."""
+    rng = np.random.default_rng(seed)
+    path = cover(plan.decomposition, tuple(plan.path.uv[0]), n1, 1, "cw", rng,
+                 UniformPolicy(rng))
+    return path.uv
+
+
+def lawnmower_path(plan: Plan) -> np.ndarray:
+    """Boustrophedon lines one swath apart over the free region (grid frame), each line
+    clipped to the free region and joined to the next by a straight connection: the
+    ideal's practical form (its connections are not checked for safety)."""
+    region = plan.grid.free_region
+    umin, vmin, umax, vmax = region.bounds
+    w = plan.settings.swath_m
+    points: list[tuple[float, float]] = []
+    for k, v in enumerate(np.arange(vmin + w / 2, vmax, w)):
+        line = shapely.LineString([(umin - 1, v), (umax + 1, v)]).intersection(region)
+        pieces = sorted((tuple(p.coords) for p in getattr(line, "geoms", [line]) if
+                         p.length > 0), key=lambda c: min(c[0][0], c[-1][0]))
+        if k % 2:
+            pieces = [tuple(reversed(c)) for c in reversed(pieces)]
+        for c in pieces:
+            a, b = (c[0], c[-1]) if (c[0][0] < c[-1][0]) != bool(k % 2) else (c[-1], c[0])
+            points.extend([a, b])
+    return np.array(points)
+
+
+def koopman(level: float) -> float:
+    """Random straight lines (Koopman): coverage 1 - exp(-L w / A), so L / (A / w)."""
+    return -math.log(1.0 - level)
+
+
+def plan(case: Case, **kwargs) -> Plan:
+    """Plan a case."""
+    return plan_field(case.field, settings(case, **kwargs))

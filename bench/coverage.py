@@ -1,0 +1,128 @@
+"""Coverage per metre: path length needed for 90/95/99 % coverage, as a multiple of the
+lawnmower ideal A / w, for the lawnmower, random straight lines (Koopman's formula), the
+paper's method, uniform random waypoints and the default (guided) method, side by side.
+
+Lengths count everything a drone flies: transitions, perimeter laps, the completion phase
+and the safe leg home from where the level is reached. Medians over seeds.
+
+    python bench/coverage.py                 # square (20 seeds), missions/ and random fields
+    python bench/coverage.py --quick         # fewer seeds
+    python bench/coverage.py --case square   # one case
+
+Writes bench/out/coverage.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import (  # noqa: E402
+    LEVELS,
+    REPO,
+    Case,
+    koopman,
+    lawnmower_path,
+    lengths_to_levels,
+    mission_cases,
+    plan,
+    random_case,
+    square_case,
+    uniform_path,
+)
+
+from chaosmission.coverage import COMPLETION  # noqa: E402
+
+# The paper's and the uniform baseline's paths are made long enough for 99 % where
+# affordable: this many lawnmower lengths, with at most MAX_WAYPOINTS waypoints.
+BASELINE_IDEALS = 32
+MAX_WAYPOINTS = 30_000
+
+
+def baseline_n1(case: Case, seed: int) -> int:
+    """N1 giving the paper's method about BASELINE_IDEALS lawnmower lengths of path."""
+    probe = plan(case, method="paper", decomposition="paper", n1=200, seed=seed)
+    per_waypoint = probe.metrics.path_length_m / probe.metrics.waypoints
+    wanted = BASELINE_IDEALS * probe.metrics.free_area_m2 / case.swath_m / per_waypoint
+    return int(min(max(wanted, 2 * len(probe.decomposition.subregions)), MAX_WAYPOINTS))
+
+
+def measure_case(case: Case, seeds: int) -> list[dict]:
+    """Median lengths to each level for every method on one case."""
+    results: dict[str, list[list[float]]] = {m: [] for m in ("lawnmower", "paper", "uniform",
+                                                              "guided")}
+    completion: list[float] = []
+    for seed in range(seeds):
+        n1 = baseline_n1(case, seed)
+        paper = plan(case, method="paper", decomposition="paper", n1=n1, seed=seed)
+        results["paper"].append(lengths_to_levels(paper, paper.path.uv))
+        results["uniform"].append(lengths_to_levels(paper, uniform_path(paper, n1, seed)))
+        if seed == 0:
+            results["lawnmower"].append(lengths_to_levels(paper, lawnmower_path(paper),
+                                                          routed=False))
+        guided = plan(case, seed=seed, until_coverage=0.995)
+        results["guided"].append(lengths_to_levels(guided, guided.path.uv))
+        legs = np.hypot(*np.diff(guided.path.uv, axis=0).T)
+        completion.append(float(legs[guided.path.kind[1:] == COMPLETION].sum() / legs.sum()))
+    rows = [{"case": case.name, "method": "koopman", "seeds": 0,
+             **{f"L{round(lv * 100)}": koopman(lv) for lv in LEVELS}, "completion_share": ""}]
+    for method, values in results.items():
+        median = np.nanmedian(np.array(values), axis=0) if values else [math.nan] * 3
+        rows.append({"case": case.name, "method": method, "seeds": len(values),
+                     **{f"L{round(lv * 100)}": float(m) for lv, m in zip(LEVELS, median,
+                                                                          strict=True)},
+                     "completion_share": float(np.median(completion)) if method == "guided"
+                     else ""})
+    return rows
+
+
+def cases(names: list[str] | None, quick: bool) -> list[tuple[Case, int]]:
+    """The cases to run with their seed counts."""
+    chosen = [(square_case(), 5 if quick else 20)]
+    chosen += [(c, 2 if quick else 5) for c in mission_cases()]
+    chosen += [(random_case(s), 2 if quick else 5) for s in range(3)]
+    return [(c, n) for c, n in chosen if not names or c.name in names]
+
+
+def fmt(value) -> str:
+    """A table cell: lengths as multiples, nan as 'not reached'."""
+    if value == "":
+        return ""
+    return "not reached" if math.isnan(value) else f"{value:.2f}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--case", action="append", help="case name (square, farm, random-0..)")
+    parser.add_argument("--quick", action="store_true", help="fewer seeds")
+    parser.add_argument("--csv", default=str(REPO / "bench" / "out" / "coverage.csv"))
+    args = parser.parse_args()
+    rows: list[dict] = []
+    for case, seeds in cases(args.case, args.quick):
+        start = time.perf_counter()
+        case_rows = measure_case(case, seeds)
+        rows += case_rows
+        print(f"\n{case.name} (swath {case.swath_m:g} m, {seeds} seeds, "
+              f"{time.perf_counter() - start:.0f} s): length / (A/w) to reach")
+        print(f"  {'method':10} {'90 %':>12} {'95 %':>12} {'99 %':>12}  completion share")
+        for r in case_rows:
+            print(f"  {r['method']:10} {fmt(r['L90']):>12} {fmt(r['L95']):>12} "
+                  f"{fmt(r['L99']):>12}  {fmt(r['completion_share'])}")
+    out = Path(args.csv)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"\nwrote {out}")
+
+
+if __name__ == "__main__":
+    main()
