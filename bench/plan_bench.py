@@ -29,8 +29,8 @@ FRAME = LocalFrame(8.55, 47.40)
 
 def paper_case() -> tuple[LocalField, PlanSettings]:
     field = LocalField(FRAME, shapely.box(0, 0, 100, 100), (shapely.box(30, 30, 70, 70),), None)
-    return field, PlanSettings(seed=1, n1=420, fence_margin_m=0, nofly_margin_m=0,
-                               start_xy=(30, 80))
+    return field, PlanSettings(method="paper", seed=1, n1=420, fence_margin_m=0,
+                               nofly_margin_m=0, start_xy=(30, 80))
 
 
 def big_field(zones: int = 50) -> tuple[LocalField, PlanSettings]:

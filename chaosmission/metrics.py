@@ -1,11 +1,8 @@
 """Coverage metrics of a path over the free cells, vectorized.
 
 * coverage: a free cell counts as covered when its centre lies within swath/2 of the
-  path. The path is sampled densely; a distance transform of the cells holding samples
-  settles every cell that is clearly in or out, and only the cells near the swath's edge
-  are measured against the samples with a k-d tree; the sample spacing keeps that error
-  below ``EDGE_ERROR_M`` (1 mm): only a cell within 1 mm of the swath's edge may be
-  counted out when it is in.
+  path; each leg's swath is rasterized exactly, row by row (:mod:`chaosmission.swath`),
+  so the work is proportional to the area swept.
 * evenness: the coefficient of variation of visit counts. A visit is one leg passing
   through a cell; counts are taken on swath-sized cells (a leg sweeps a strip one swath
   wide, so finer cells would count the same pass several times), over those whose
@@ -19,15 +16,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import distance_transform_edt, label
-from scipy.spatial import cKDTree
+from scipy.ndimage import label
 
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.grid import Grid
 from chaosmission.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
-EDGE_ERROR_M = 1e-3
 LEG_BATCH = 4096
 
 
@@ -64,28 +59,7 @@ def sample_polyline(uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndar
 
 def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     """Boolean (rows, columns) mask of free cells whose centre is within swath/2 of the path."""
-    radius = swath_m / 2.0
-    r = grid.resolution_m
-    # A cell centre at distance d from a leg is at most sqrt(d^2 + (s/2)^2) from the nearest
-    # sample, s the spacing: at d = radius that overestimates by s^2 / (8 radius) <= 1 mm.
-    spacing = min(r / 2.0, math.sqrt(8.0 * EDGE_ERROR_M * radius))
-    samples, _ = sample_polyline(uv, spacing)
-    rows, cols = grid.shape
-    i = np.clip(((samples[:, 0] - grid.origin_u) // r).astype(np.int64), 0, cols - 1)
-    j = np.clip(((samples[:, 1] - grid.origin_v) // r).astype(np.int64), 0, rows - 1)
-    holds = np.zeros(grid.shape, dtype=bool)
-    holds[j, i] = True
-    approx = distance_transform_edt(~holds) * r
-    slack = r / math.sqrt(2.0) + spacing
-    covered = approx + slack <= radius
-    unsure = grid.free & ~covered & (approx - slack <= radius)
-    if unsure.any():
-        cu, cv = grid.cell_centres()
-        tree = cKDTree(samples)
-        dist, _ = tree.query(np.column_stack([cu[unsure], cv[unsure]]), k=1,
-                             distance_upper_bound=radius + spacing)
-        covered[unsure] = dist <= radius
-    return covered & grid.free
+    return first_cover_leg(grid, uv, swath_m) >= 0
 
 
 def visit_counts(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
@@ -122,8 +96,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) ->
     length = float(leg_lengths.sum())
     in_transition = path.kind[1:] == TRANSITION
     free_cells = int(grid.free.sum())
-    covered_mask = covered_cells(grid, uv, swath_m)
-    covered = int(covered_mask.sum())
+    first = first_cover_leg(grid, uv, swath_m)
+    covered = int((first >= 0).sum())
     visits = visit_counts(grid, uv, swath_m)
     mean = visits.mean() if len(visits) else 0.0
     return Metrics(
@@ -138,24 +112,30 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) ->
         max_transition_steps=path.max_transition_steps,
         transition_share=float(leg_lengths[in_transition].sum() / length) if length else 0.0,
         completion_length_m=float(leg_lengths[path.kind[1:] == COMPLETION].sum()),
-        surveillance=surveillance(grid, uv, swath_m, speed_m_s, covered_mask),
+        surveillance=surveillance(grid, uv, swath_m, speed_m_s, first),
     )
 
 
 def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     """Per free cell, the index of the first leg whose swath covers its centre (-1: never).
 
-    Returns a (rows, columns) array; blocked cells are -1 too.
+    Returns a (rows, columns) array; blocked cells are -1 too. A path of one point is one
+    leg of length 0. Legs go through :func:`capsule_cells` in order, in batches, so the
+    first time a cell appears is its first leg.
     """
-    first = np.full(grid.shape, np.iinfo(np.int64).max, dtype=np.int64)
-    uv = np.asarray(uv, float)
-    if len(uv) >= 2:
-        for lo in range(0, len(uv) - 1, LEG_BATCH):
-            hi = min(lo + LEG_BATCH, len(uv) - 1)
-            leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
-            np.minimum.at(first, (row, col), leg + lo)
-    first[(first == np.iinfo(np.int64).max) | ~grid.free] = -1
-    return first
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    if len(uv) == 1:
+        uv = np.vstack([uv, uv])
+    cols = grid.shape[1]
+    first = np.full(grid.free.size, -1, dtype=np.int64)
+    for lo in range(0, len(uv) - 1, LEG_BATCH):
+        hi = min(lo + LEG_BATCH, len(uv) - 1)
+        leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
+        cells, where = np.unique(row * cols + col, return_index=True)
+        fresh = first[cells] < 0
+        first[cells[fresh]] = leg[where[fresh]] + lo
+    first[~grid.free.ravel()] = -1
+    return first.reshape(grid.shape)
 
 
 def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
@@ -197,18 +177,20 @@ class Surveillance:
 
 
 def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, speed_m_s: float,
-                 covered: np.ndarray | None = None) -> Surveillance:
+                 first: np.ndarray | None = None) -> Surveillance:
     """Revisit intervals, the largest never-covered patch and the coverage curve (coverage
-    after each tenth of the path's length)."""
+    after each tenth of the path's length); ``first`` is :func:`first_cover_leg`'s result
+    when the caller has it already."""
     uv = np.asarray(uv, float)
-    covered = covered_cells(grid, uv, swath_m) if covered is None else covered
-    gap_labels, count = label(grid.free & ~covered)
+    first = first_cover_leg(grid, uv, swath_m) if first is None else first
+    gap_labels, count = label(grid.free & (first < 0))
     largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))]) if len(
         uv) > 1 else np.zeros(1)
     mean, worst, revisited = _revisits(grid, uv, swath_m, cum / speed_m_s / 60.0)
-    first = first_cover_leg(grid, uv, swath_m)[grid.free]
-    reached = np.where(first >= 0, cum[np.maximum(first, 0) + 1], np.inf)
+    first = first[grid.free]
+    reached = np.where(first >= 0, cum[np.minimum(np.maximum(first, 0) + 1, len(cum) - 1)],
+                       np.inf)
     curve = tuple(float((reached <= cum[-1] * k / 10).mean()) for k in range(1, 11))
     return Surveillance(mean, worst, revisited, largest * grid.cell_area_m2, curve)
 
