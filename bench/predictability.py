@@ -134,27 +134,15 @@ class ObservedGuided(GuidedPolicy):
             if margin == 0.0:  # completion: the uncovered cell centre nearest each point
                 points = self._nearest_uncovered(rect, points)
             lengths = np.maximum(np.hypot(*(points - last).T), self.min_leg)
-            score = (self.raster.gains(tuple(last), points) / lengths**self.length_power
-                     ).reshape(SAMPLES, m)
+            score = (self.raster.gains(tuple(last), points) / lengths).reshape(SAMPLES, m)
             points = points.reshape(SAMPLES, m, 2)
             keep = score.max(axis=1) >= (self.leave_below * self.fresh_rate if bar else -1)
-            picks = points[np.arange(SAMPLES), self._simulated_picks(score)][keep]
+            picks = points[np.arange(SAMPLES), score.argmax(axis=1)][keep]
             chosen.extend(picks)
             if len(chosen) >= SAMPLES:
                 break
         return geometric_median(np.array(chosen)) if chosen else np.array(
             [(rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2])
-
-    def _simulated_picks(self, score: np.ndarray) -> np.ndarray:
-        """The choice rule on each simulated candidate set (its secret coin simulated)."""
-        if self.sharpness is None:
-            return score.argmax(axis=1)
-        top = np.maximum(score.max(axis=1, keepdims=True), 1e-12)
-        weights = np.where(score.max(axis=1, keepdims=True) > 0, (score / top) ** self.sharpness,
-                           np.eye(score.shape[1])[score.argmax(axis=1)])
-        cdf = np.cumsum(weights, axis=1) / weights.sum(axis=1, keepdims=True)
-        coins = self.record.rng.random((len(score), 1))
-        return np.minimum((cdf < coins).sum(axis=1), score.shape[1] - 1)
 
     def _nearest_uncovered(self, rect, points):
         todo = self._cells(rect)

@@ -10,33 +10,42 @@ observer who knows the method and K and sees one waypoint computes every followi
 What this policy does instead, keeping the paper's decomposition, connected-path,
 safety zones and transitions of at most two steps:
 
-* Each sub-region's waypoints lie in its rectangle shrunk by half a swath (a side too
-  short for that collapses to its centre line), and the first visit of a sub-region flies
-  one lap of that shrunk rectangle: the lap sweeps the edge strips once, the chaotic legs
-  do the rest.
-* ``candidates`` independent Standard-map orbits run on the torus [0, 2 pi)^2, each step
-  mapped onto the current target rectangle by Eq. 3's affine map. The next waypoint is the
-  candidate that covers the most not yet covered free cells per metre flown. More
-  candidates cover faster but make the choice easier to guess: the knob trades coverage
-  per metre against predictability (``bench/predictability.py`` prints the curve).
+* ``candidates`` independent Standard-map orbits run on the torus [0, 2 pi)^2. Each step,
+  every orbit's next state goes through an arcsine warp (x -> pi (1 - cos(x / 2)), which
+  crowds points towards the edges, as Li et al.'s earlier planners did) and Eq. 3's
+  affine map onto the target rectangle shrunk by half a swath (a side too short for that
+  collapses to its centre line). The waypoint is the candidate that covers the most not
+  yet covered free cells per metre flown. More candidates cover faster but make the
+  choice easier to guess: the knob trades coverage per metre against predictability
+  (``bench/predictability.py`` prints the curve).
+* A draw whose best candidate would add less than ``LEAVE_BELOW`` of fresh ground's cells
+  per metre is not flown; after ``PATIENCE`` such draws in a row the sub-region is left.
+  Later loops visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable
+  cells uncovered, and the bar drops by ``BAR_DECAY`` per loop.
+* The first visit of a sub-region flies one lap of its rectangle, half a swath inside the
+  sides that border blocked cells and on the sides shared with free neighbours: the lap
+  sweeps the edge strips (which straight legs between interior points touch only at their
+  ends) once, the chaotic legs do the rest.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
   keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
   ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
   shown; the orbit whose candidate is flown is revealed by that waypoint, so it is at once
   re-keyed from the PRF with a fresh counter. An observer thus only ever sees iterates of
   states it has never seen, drawn from PRF outputs: recovering the key from them would
-  mean distinguishing BLAKE2b's keyed output from random, and the candidates it did see
-  (the chosen ones) carry no information about the next state of any orbit. What the
-  observer can still exploit is the choice rule itself (it knows the coverage so far),
-  which is why the number of candidates is kept moderate.
+  mean distinguishing BLAKE2b's keyed output from random, and the waypoints it did see
+  carry no information about the next state of any orbit. The lap directions come from
+  the PRF too. What the observer can still exploit is the choice rule itself (it knows
+  the coverage so far), which is why the number of candidates is kept moderate.
 * Every waypoint is a Standard-map iterate (K = 8, largest Lyapunov exponent > 0) of its
-  orbit; every point of every sub-region can be drawn, since the map is onto the torus.
+  orbit, through a fixed smooth warp; every point of every sub-region can be drawn, since
+  the map is onto the torus.
 * Transitions use the same keyed candidates, mapped onto the safety zone and then onto
   the landing part of the target: any point of those rectangles is safe (see
   :mod:`chaosmission.transitions`), so the safety argument is unchanged.
-* ``until_coverage`` stops the loops once the coverage of the free cells reaches it, and
-  the completion phase flies to every free cell still uncovered, nearest first, so that
-  100 % is reached in finite length.
+* ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
+  completion phase then flies, sub-region by sub-region, to uncovered cell centres: each
+  waypoint is the best of the uncovered centres nearest to the keyed candidates, so every
+  leg covers at least one more cell (100 % in finite length) and the order stays secret.
 """
 
 from __future__ import annotations
@@ -90,10 +99,6 @@ class KeyedOrbits:
         y = np.mod(y + x, TWO_PI)
         self.states = np.column_stack([x, y])
         return self.states
-
-    def uniform(self) -> float:
-        """A secret uniform number in [0, 1) from the PRF."""
-        return self._fresh()[0] / TWO_PI
 
     def coin(self) -> bool:
         """A secret fair coin from the PRF."""
@@ -160,8 +165,7 @@ class GuidedPolicy:
 
     def __init__(self, grid: Grid, swath_m: float, key: bytes, candidates: int = DEFAULT_CANDIDATES,
                  k: float = DEFAULT_K, perimeter: bool = True,
-                 until_coverage: float | None = None, warp: bool = True,
-                 sharpness: float | None = None, length_power: float = 1.0) -> None:
+                 until_coverage: float | None = None, warp: bool = True) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
         self.margin = swath_m / 2.0
@@ -174,8 +178,6 @@ class GuidedPolicy:
         self._loops = 0
         self.lap = perimeter
         self.warp = warp
-        self.sharpness = sharpness
-        self.length_power = length_power
         self.until = until_coverage
         self.last: Point = (math.nan, math.nan)
         self._reach_cache: dict[Rect, np.ndarray] = {}
@@ -205,24 +207,14 @@ class GuidedPolicy:
 
     def _score(self, points: np.ndarray) -> np.ndarray:
         """New cells per metre of each leg from the current point (legs shorter than a
-        swath count as a swath long), or per metre ** ``length_power``."""
+        swath count as a swath long)."""
         lengths = np.maximum(np.hypot(*(points - np.asarray(self.last)).T), self.min_leg)
-        return self.raster.gains(self.last, points) / lengths**self.length_power
+        return self.raster.gains(self.last, points) / lengths
 
     def _take(self, points: np.ndarray, score: np.ndarray) -> Point:
-        best = self._pick(score)
+        best = int(np.argmax(score))
         self.orbits.rekey(best)
         return self._fly((float(points[best, 0]), float(points[best, 1])))
-
-    def _pick(self, score: np.ndarray) -> int:
-        """The best candidate, or with ``sharpness`` set a secret draw with weights
-        score ** sharpness (the best stays likeliest, but an observer cannot tell which)."""
-        if self.sharpness is None or not score.max() > 0:
-            return int(np.argmax(score))
-        weights = (score / score.max()) ** self.sharpness
-        coin = self.orbits.uniform()
-        return int(min(np.searchsorted(np.cumsum(weights) / weights.sum(), coin),
-                       len(score) - 1))
 
     def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
         """Half a swath inside a side that borders blocked cells, 0 on a side between free
