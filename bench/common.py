@@ -7,6 +7,7 @@ which a coverage level is first reached, plus the safe leg back home from that p
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -168,3 +169,14 @@ def koopman(level: float) -> float:
 def plan(case: Case, **kwargs) -> Plan:
     """Plan a case."""
     return plan_field(case.field, settings(case, **kwargs))
+
+
+def write_csv(path: str, rows: list[dict]) -> None:
+    """Write benchmark rows (dicts with the same keys) to a CSV file, creating its folder."""
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print(f"wrote {out}")

@@ -15,7 +15,6 @@ Writes bench/out/coverage.csv.
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import sys
 import time
@@ -36,6 +35,7 @@ from common import (  # noqa: E402
     random_case,
     square_case,
     uniform_path,
+    write_csv,
 )
 
 from chaosmission.coverage import COMPLETION  # noqa: E402
@@ -115,13 +115,7 @@ def main() -> None:
         for r in case_rows:
             print(f"  {r['method']:10} {fmt(r['L90']):>12} {fmt(r['L95']):>12} "
                   f"{fmt(r['L99']):>12}  {fmt(r['completion_share'])}")
-    out = Path(args.csv)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"\nwrote {out}")
+    write_csv(args.csv, rows)
 
 
 if __name__ == "__main__":

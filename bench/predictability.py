@@ -27,7 +27,6 @@ Writes bench/out/predictability.csv.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -35,7 +34,14 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import REPO, UniformPolicy, lengths_to_levels, plan, square_case  # noqa: E402
+from common import (  # noqa: E402
+    REPO,
+    UniformPolicy,
+    lengths_to_levels,
+    plan,
+    square_case,
+    write_csv,
+)
 
 from chaosmission.chaos import TWO_PI, AffineMap, iterate  # noqa: E402
 from chaosmission.coverage import PaperPolicy, cover  # noqa: E402
@@ -218,13 +224,7 @@ def main() -> None:
                      float(np.median(ratios)), "L90": med[0], "L95": med[1], "L99": med[2]})
         print(f"  {name:14} {np.median(ratios):17.2f} {med[0]:7.2f} {med[1]:7.2f} "
               f"{med[2]:7.2f}   ({time.perf_counter() - start:.0f} s)")
-    out = Path(args.csv)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    print(f"wrote {out}")
+    write_csv(args.csv, rows)
 
 
 if __name__ == "__main__":

@@ -37,7 +37,7 @@ from typing import Any
 
 from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import FieldError, PlanningError
-from chaosmission.fence import FenceShape, fence_shapes, shape_items
+from chaosmission.fence import FenceShape, fence_shapes, rally_items, shape_items
 from chaosmission.items import MAV, MissionBundle, MissionItem, degrees_to_e7
 from chaosmission.mission import POSITIONAL_COMMANDS, ardupilot_home_item, is_ardupilot_home
 
@@ -388,30 +388,13 @@ def _rally_items_json(rally: dict[str, Any], where: str) -> list[MissionItem]:
     points = rally.get("points", [])
     if not isinstance(points, list):
         raise FieldError(f"{where}: rallyPoints 'points' must be a list")
-    items = []
+    checked = []
     for index, point in enumerate(points):
         point_where = f"{where}: rally point {index}"
         if not (isinstance(point, list) and len(point) == 3 and _is_number(point[2])):
             raise FieldError(f"{point_where}: not [lat, lon, alt]")
-        lat, lon = _latlon(point[:2], point_where)
-        items.append(
-            MissionItem(
-                seq=0,
-                frame=MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                command=MAV.MAV_CMD_NAV_RALLY_POINT,
-                current=0,
-                autocontinue=0,
-                param1=0.0,
-                param2=0.0,
-                param3=0.0,
-                param4=0.0,
-                x=degrees_to_e7(lat),
-                y=degrees_to_e7(lon),
-                z=float(point[2]),
-                mission_type=MAV.MAV_MISSION_TYPE_RALLY,
-            )
-        )
-    return items
+        checked.append((*_latlon(point[:2], point_where), float(point[2])))
+    return list(rally_items(checked))
 
 
 def _latlon(value: Any, where: str) -> tuple[float, float]:
