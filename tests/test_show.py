@@ -46,7 +46,13 @@ def test_a_single_plan_is_summarised_from_its_items(folder, capsys):
     assert summary["end"] == "land" and summary["rally"] == 1
     assert summary["length_m"] == pytest.approx(entry["length_m"], rel=1e-3)
     assert summary["flight_time_s"] == pytest.approx(entry["flight_time_s"], rel=1e-3)
-    assert main(["show", str(SAMPLES / "qgc_PX4SITL-PX4-MultiRotor.plan")]) == 0
+
+
+def test_a_plan_written_by_qgroundcontrol_is_summarised(capsys):
+    sample = SAMPLES / "qgc_PX4SITL-PX4-MultiRotor.plan"
+    if not sample.exists():
+        pytest.skip(f"sample {sample.name} not available in {SAMPLES}")
+    assert main(["show", str(sample)]) == 0
     assert "plan file" in capsys.readouterr().out
 
 
