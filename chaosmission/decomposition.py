@@ -27,6 +27,7 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import find_objects, label
 
 from chaosmission.grid import Grid
 
@@ -242,8 +243,13 @@ def _merge_pass(boxes: list[Box]) -> list[Box]:
     return [b for b, keep in zip(boxes, alive, strict=True) if keep]
 
 
-def largest_rectangle(mask: np.ndarray) -> Box | None:
-    """The largest-area rectangle of True cells (histogram-stack method, one pass)."""
+def largest_rectangle(mask: np.ndarray, min_side: int = 1) -> Box | None:
+    """The largest-area rectangle of True cells with both sides at least ``min_side``.
+
+    The histogram-stack method, one pass over the rows. It meets every maximal rectangle,
+    and a best rectangle with a minimum side can always be grown to a maximal one that
+    keeps it, so filtering the maximal ones by side is exact.
+    """
     rows, cols = mask.shape
     heights = np.zeros(cols + 1, dtype=np.int64)
     best, best_area = None, 0
@@ -257,8 +263,9 @@ def largest_rectangle(mask: np.ndarray) -> Box | None:
             while stack and h[stack[-1]] >= h[i]:
                 height = h[stack.pop()]
                 left = stack[-1] + 1 if stack else 0
-                if height * (i - left) > best_area:
-                    best_area, best = height * (i - left), (left, j - height + 1, i, j + 1)
+                width = i - left
+                if height * width > best_area and min(height, width) >= min_side:
+                    best_area, best = height * width, (left, j - height + 1, i, j + 1)
             stack.append(i)
     return best
 
@@ -267,36 +274,46 @@ def largest_rectangle(mask: np.ndarray) -> Box | None:
 MAX_COARSE_CELLS = 20_000
 
 
-def largest_first(free: np.ndarray, min_cells: int) -> list[Box]:
-    """Take the largest free rectangles first, then chain the leftover cells (paper merge).
+def largest_first(free: np.ndarray, min_cells: int, max_block: int | None = None) -> list[Box]:
+    """Take the largest free rectangles with both sides at least ``min_cells`` first, then
+    cut what is left by the paper's run chaining.
 
-    The largest-rectangle search runs on coarse blocks (exact: a free block has only free
-    cells) until the largest remaining rectangle has a side shorter than ``min_cells``;
-    each rectangle found is then grown cell by cell while a whole side stays free. What is
-    left is a thin band along the boundary, cut by the paper's run chaining.
+    The search runs on coarse blocks (exact: a free block has only free cells), each
+    rectangle found is grown cell by cell while a whole side stays free, and every
+    connected piece of what is left is searched again on blocks half as large, down to
+    single cells. What remains is a band along the boundary thinner than ``min_cells``.
     """
     rows, cols = free.shape
     block = max(1, int(np.ceil(np.sqrt(rows * cols / MAX_COARSE_CELLS))))
+    block = min(block, max_block) if max_block else block
     crow, ccol = rows // block, cols // block
     coarse = free[:crow * block, :ccol * block].reshape(crow, block, ccol, block).all(axis=(1, 3))
     taken = np.zeros_like(free)
     boxes: list[Box] = []
-    while True:
-        found = largest_rectangle(coarse)
-        if found is None:
-            break
-        i0, j0, i1, j1 = (v * block for v in found)
-        if min(i1 - i0, j1 - j0) < max(min_cells, 1):
-            break
-        box = _grow((i0, j0, i1, j1), free & ~taken)
+    min_coarse = max(1, int(np.ceil(min_cells / block)))
+    while (found := largest_rectangle(coarse, min_coarse)) is not None:
+        box = _grow(tuple(v * block for v in found), free & ~taken)
         taken[box[1]:box[3], box[0]:box[2]] = True
-        coarse[found[1]:found[3], found[0]:found[2]] = False
         coarse &= ~taken[:crow * block, :ccol * block].reshape(
             crow, block, ccol, block).any(axis=(1, 3))
         boxes.append(box)
     rest = free & ~taken
+    if block > 1:
+        return boxes + _search_pieces(rest, min_cells, block // 2)
     leftovers = min((chain_equal_runs(rest), _transpose(chain_equal_runs(rest.T))), key=len)
     return boxes + merge_rectangular_unions(leftovers)
+
+
+def _search_pieces(rest: np.ndarray, min_cells: int, max_block: int) -> list[Box]:
+    """largest_first on each connected piece of ``rest`` (cropped), in grid coordinates."""
+    pieces, count = label(rest)
+    boxes: list[Box] = []
+    for k, window in enumerate(find_objects(pieces), start=1):
+        rows, cols = window
+        sub = pieces[window] == k
+        boxes += [(i0 + cols.start, j0 + rows.start, i1 + cols.start, j1 + rows.start)
+                  for i0, j0, i1, j1 in largest_first(sub, min_cells, max_block)]
+    return boxes
 
 
 def _grow(box: Box, open_cells: np.ndarray) -> Box:

@@ -64,7 +64,7 @@ DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by later loops) once less than
 # this share of the cells its waypoints can reach is uncovered: the last few cells cost the
 # most flight, and the completion phase covers them with short legs.
-REVISIT_SHARE = 0.03
+REVISIT_SHARE = 0.08
 # A draw is flown only if its best candidate adds at least this share of fresh ground's new
 # cells per metre; after PATIENCE draws in a row that do not, the sub-region is left.
 LEAVE_BELOW = 0.25
