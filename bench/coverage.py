@@ -40,18 +40,29 @@ from common import (  # noqa: E402
 
 from chaosmission.coverage import COMPLETION  # noqa: E402
 
-# The paper's and the uniform baseline's paths are made long enough for 99 % where
-# affordable: this many lawnmower lengths, with at most MAX_WAYPOINTS waypoints.
+# The paper's and the uniform baseline's paths are cut at this many lawnmower lengths (fewer
+# on fields over LARGE_M2, where a long baseline path costs minutes to measure); a level
+# they do not reach by then is printed as not reached.
 BASELINE_IDEALS = 32
+LARGE_BASELINE_IDEALS = 12
+LARGE_M2 = 500_000
 MAX_WAYPOINTS = 30_000
 
 
-def baseline_n1(case: Case, seed: int) -> int:
-    """N1 giving the paper's method about BASELINE_IDEALS lawnmower lengths of path."""
+def baseline_n1(case: Case, seed: int) -> tuple[int, float]:
+    """N1 and the cut length (m) giving the paper's method its baseline path length."""
     probe = plan(case, method="paper", decomposition="paper", n1=200, seed=seed)
+    ideals = LARGE_BASELINE_IDEALS if probe.metrics.free_area_m2 > LARGE_M2 else BASELINE_IDEALS
+    cut = ideals * probe.metrics.free_area_m2 / case.swath_m
     per_waypoint = probe.metrics.path_length_m / probe.metrics.waypoints
-    wanted = BASELINE_IDEALS * probe.metrics.free_area_m2 / case.swath_m / per_waypoint
-    return int(min(max(wanted, 2 * len(probe.decomposition.subregions)), MAX_WAYPOINTS))
+    wanted = cut / per_waypoint
+    return int(min(max(wanted, 2 * len(probe.decomposition.subregions)), MAX_WAYPOINTS)), cut
+
+
+def cut_at(uv: np.ndarray, length: float) -> np.ndarray:
+    """The path's waypoints up to the one where its length first exceeds ``length``."""
+    ends = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))])
+    return uv[: int(np.searchsorted(ends, length)) + 1]
 
 
 def measure_case(case: Case, seeds: int) -> list[dict]:
@@ -60,10 +71,11 @@ def measure_case(case: Case, seeds: int) -> list[dict]:
                                                               "guided")}
     completion: list[float] = []
     for seed in range(seeds):
-        n1 = baseline_n1(case, seed)
+        n1, cut = baseline_n1(case, seed)
         paper = plan(case, method="paper", decomposition="paper", n1=n1, seed=seed)
-        results["paper"].append(lengths_to_levels(paper, paper.path.uv))
-        results["uniform"].append(lengths_to_levels(paper, uniform_path(paper, n1, seed)))
+        results["paper"].append(lengths_to_levels(paper, cut_at(paper.path.uv, cut)))
+        results["uniform"].append(lengths_to_levels(
+            paper, cut_at(uniform_path(paper, n1, seed), cut)))
         if seed == 0:
             results["lawnmower"].append(lengths_to_levels(paper, lawnmower_path(paper),
                                                           routed=False))

@@ -69,8 +69,10 @@ DEFAULT_CONNECTION = "udpin://0.0.0.0:14540"
 MAVSDK_DEFAULT_TIMEOUT_S = 0.5
 #: MAVSDK sends each mission message this many times before giving up.
 MAVSDK_RETRIES = 5
-#: No heartbeat for this long means the link is gone (MAVSDK's own threshold).
-HEARTBEAT_LOST_AFTER_S = 3.0
+#: No heartbeat for this long means the link is gone. MAVSDK itself says 3 s, but at 20 %
+#: loss three 1 Hz heartbeats in a row go missing often enough (about once in two minutes)
+#: to call a merely lossy link lost; five in a row is rare (once in an hour).
+HEARTBEAT_LOST_AFTER_S = 5.0
 #: Altitudes read back within this of what was sent count as equal (metres).
 ALTITUDE_TOLERANCE_M = 0.01
 #: How long a refusal waits for the vehicle's MISSION_ACK, which can trail mavsdk's result.
@@ -118,7 +120,7 @@ class LinkSettings:
                 f"--connect-timeout-s must be a positive number, not {self.connect_timeout_s}"
             )
         if self.attempts < 1:
-            raise ChaosmissionError(f"transfer attempts must be at least 1, not {self.attempts}")
+            raise ChaosmissionError(f"--attempts must be at least 1, not {self.attempts}")
 
     @property
     def effective_timeout_s(self) -> float:

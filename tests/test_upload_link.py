@@ -8,6 +8,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import time
 from collections.abc import Iterator
 from dataclasses import astuple, fields, replace
 
@@ -26,6 +27,8 @@ from chaosmission.fence import fence_items, rally_items
 from chaosmission.items import MissionBundle, MissionItem
 from chaosmission.mission import ardupilot_home_item
 from chaosmission.upload import (
+    HEARTBEAT_LOST_AFTER_S,
+    MAVSDK_RETRIES,
     Hooks,
     LinkSettings,
     UploadReport,
@@ -121,6 +124,15 @@ def test_upload_reads_back_identical(firmware: str, n_items: int) -> None:
     assert report.item_counts == {"mission": n_items, "geofence": 8, "rally points": 2}
 
 
+def test_an_empty_rally_list_clears_the_vehicles_old_rally_points() -> None:
+    bundle = replace(bundle_of(5, "px4"), rally=())
+    with mock_vehicle("px4") as (vehicle, settings):
+        vehicle.set_items(MAV.MAV_MISSION_TYPE_RALLY, list(bundle_of(5, "px4").rally))
+        report = upload(bundle, settings)
+        assert vehicle.items(MAV.MAV_MISSION_TYPE_RALLY) == []
+    assert report.item_counts["rally points"] == 0
+
+
 def test_over_capacity_is_refused_before_anything_is_sent() -> None:
     previous = list(waypoints(5))
     with mock_vehicle("px4") as (vehicle, settings):
@@ -188,16 +200,16 @@ def test_link_cut_mid_upload_fails_clearly_within_its_timeout(
     firmware: str, consequence: str
 ) -> None:
     previous = list(mission_of(8, firmware))
-    with mock_vehicle(firmware) as (vehicle, settings):
+    cut = sitl_mock.FaultConfig(cut_at_item=50)
+    with mock_vehicle(firmware, faults=cut) as (vehicle, settings):
         vehicle.set_items(MAV.MAV_MISSION_TYPE_MISSION, previous)
-
-        def cut_at_half(stage: str, done: int, total: int) -> None:
-            if done >= total // 2:
-                vehicle.cut_link()
-
+        started = time.monotonic()
         with pytest.raises((LinkLost, LinkTimeout)) as caught:
-            upload(bundle_of(100, firmware), settings, hooks=Hooks(on_progress=cut_at_half))
+            upload(bundle_of(100, firmware), settings)
+        elapsed = time.monotonic() - started
         held = vehicle.items(MAV.MAV_MISSION_TYPE_MISSION)
+    # MAVSDK's five tries of 0.2 s, then the 3 s without heartbeat that make it "lost".
+    assert elapsed < MAVSDK_RETRIES * FAST_TIMEOUT_S + HEARTBEAT_LOST_AFTER_S + 2.0
     message = str(caught.value)
     assert isinstance(caught.value, LinkLost), message
     assert "while uploading the mission" in message
@@ -206,6 +218,16 @@ def test_link_cut_mid_upload_fails_clearly_within_its_timeout(
         assert [key(i) for i in held] == [key(i) for i in previous]
     else:
         assert 1 < len(held) < 100
+
+
+def test_vehicle_heard_but_not_answering_is_a_timeout_not_a_lost_link() -> None:
+    deaf = sitl_mock.FaultConfig(drop_in=1.0)  # its heartbeats still come through
+    with (
+        mock_vehicle("px4", faults=deaf) as (_vehicle, settings),
+        pytest.raises(LinkTimeout, match="raise --timeout-s for a slow radio") as caught,
+    ):
+        upload(bundle_of(5, "px4"), replace(settings, attempts=1))
+    assert str(caught.value).endswith("the vehicle's previous mission is unchanged")
 
 
 def test_no_vehicle_on_the_url_is_reported_within_the_connect_timeout() -> None:

@@ -87,6 +87,11 @@ def add_link_options(parser: argparse.ArgumentParser) -> None:
         help="how long to wait for the vehicle's first heartbeat (default 10)",
     )  # fmt: skip
     parser.add_argument(
+        "--attempts", type=int, default=3, metavar="N",
+        help="times a transfer is started over after MAVSDK gave up on a lossy link while "
+        "the vehicle is still heard (default 3)",
+    )  # fmt: skip
+    parser.add_argument(
         "--quiet", action="store_true", help="no progress bar and no step-by-step lines"
     )
 
@@ -276,12 +281,17 @@ def vehicle_link(
         MAV.MAV_MISSION_TYPE_FENCE: args.max_fence_items,
     }
     if not args.sim:
-        yield LinkSettings(args.connection, args.timeout_s, args.connect_timeout_s), capacity
+        yield link_settings(args, args.connection), capacity
         return
     with simulated_vehicle(bundle, time_factor=time_factor) as (url, storage):
         say(f"started a simulated {bundle.firmware} vehicle; connecting on {url}")
         capacity = {mission_type: min(limit, storage) for mission_type, limit in capacity.items()}
-        yield LinkSettings(url, args.timeout_s, args.connect_timeout_s), capacity
+        yield link_settings(args, url), capacity
+
+
+def link_settings(args: argparse.Namespace, url: str) -> LinkSettings:
+    """Build the link settings the options ask for, for ``url``."""
+    return LinkSettings(url, args.timeout_s, args.connect_timeout_s, args.attempts)
 
 
 @contextlib.contextmanager
