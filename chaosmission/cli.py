@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from chaosmission.errors import ChaosmissionError
 
 COMMANDS = ("plan", "show", "upload", "fly", "sim")
+INTERNAL_ERROR = 70  # EX_SOFTWARE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +49,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("chaosmission: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: still one line, and nothing was written (see outputs)
+        print(f"chaosmission: internal error ({type(exc).__name__}: {exc}); please report "
+              "it with the command line", file=sys.stderr)
+        return INTERNAL_ERROR
 
 
 if __name__ == "__main__":

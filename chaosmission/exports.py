@@ -34,7 +34,7 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from chaosmission.atomic import atomic_write_text
-from chaosmission.errors import PlanningError
+from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.fence import fence_item_count, fence_items, fit_fence, rally_items
 from chaosmission.field import Field, load_field
 from chaosmission.items import MissionBundle
@@ -43,6 +43,7 @@ from chaosmission.outputs import report
 from chaosmission.pipeline import Plan, PlanSettings
 from chaosmission.projection import LocalFrame, frame_centred_on
 from chaosmission.qgc_plan import write_plan
+from chaosmission.safety import check_bundle
 from chaosmission.sortie_geojson import write_sortie_geojson
 from chaosmission.sorties import (
     CLIMB_RATE_M_S,
@@ -196,13 +197,15 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
 
 
 def load_fitted_field(path: str | os.PathLike[str], max_fence_items: int | None,
-                      settings: PlanSettings) -> tuple[Field, FieldFit, dict[str, float]]:
-    """Load a field file and fit it to the vehicle; also how long each step took (s)."""
+                      settings: PlanSettings
+                      ) -> tuple[Field, Field, FieldFit, dict[str, float]]:
+    """Load a field file and fit it to the vehicle: (the field as given, the fitted field,
+    the fit, how long each step took in s)."""
     start = time.perf_counter()
     field = load_field(path)
     loaded = time.perf_counter()
     fitted, fit = fit_field_for_vehicle(field, max_fence_items, settings)
-    return fitted, fit, {"load": loaded - start, "fit_fence": time.perf_counter() - loaded}
+    return field, fitted, fit, {"load": loaded - start, "fit_fence": time.perf_counter() - loaded}
 
 
 def separate_zones(field: Field) -> list[Polygon]:
@@ -339,6 +342,11 @@ class Exporter:
             if len(bundle.mission) != sortie.items:
                 raise ExportError(f"sortie {sortie.index}: {len(bundle.mission)} items built, "
                                   f"{sortie.items} planned")
+            try:  # what a vehicle will be sent, rounded to 1e-7 degree, as upload checks it
+                check_bundle(bundle)
+            except SafetyViolation as exc:
+                raise SafetyViolation(f"sortie {sortie.index}: {exc}; nothing was written"
+                                      ) from None
             stem = folder / sortie_name(sortie.index)
             if "plan" in self.formats:
                 write_plan(bundle, stem.with_suffix(".plan"), cruise_speed=self.settings.speed_m_s,

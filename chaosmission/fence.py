@@ -636,6 +636,11 @@ class _Simplifier:
         return True
 
 
+# How far past v and w (in lengths of the edges extended) an apex may lie: nearly parallel
+# edges meet thousands of kilometres away, which would "grow" a zone across the map.
+MAX_APEX_REACH = 2.0
+
+
 def _extension_apex(a: Coord, v: Coord, w: Coord, b: Coord) -> Coord | None:
     """Where edges (a, v) and (w, b), extended past v and w, meet; None if they diverge.
 
@@ -650,8 +655,8 @@ def _extension_apex(a: Coord, v: Coord, w: Coord, b: Coord) -> Coord | None:
     rx, ry = w[0] - v[0], w[1] - v[1]
     t = (rx * d2[1] - ry * d2[0]) / det
     s = (rx * d1[1] - ry * d1[0]) / det
-    if t <= 0 or s <= 0:
-        return None
+    if not (0 < t <= MAX_APEX_REACH and 0 < s <= MAX_APEX_REACH):
+        return None  # diverging, or nearly parallel edges meeting far out of the field
     apex = (v[0] + t * d1[0], v[1] + t * d1[1])
     return _nudged(apex, ((v[0] + w[0]) / 2, (v[1] + w[1]) / 2))
 

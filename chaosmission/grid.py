@@ -39,6 +39,8 @@ SNAP_M = 0.5e-6
 # rasterized margin conservative for the default 8 segments per quarter circle (chord
 # error 0.5 %).
 MARGIN_INFLATION = 1.01
+# About 4 GB of working memory in planning; a 9 km x 9 km field at 1 m.
+MAX_CELLS = 80_000_000
 
 
 @dataclass(frozen=True)
@@ -110,10 +112,10 @@ def auto_grid_angle(fence: Polygon) -> float:
 
 def free_region(local: LocalField, fence_margin_m: float, nofly_margin_m: float) -> BaseGeometry:
     """The fence shrunk by its margin minus every no-fly zone grown by its margin (local frame)."""
-    if fence_margin_m < 0 or nofly_margin_m < 0:
-        raise PlanningError(
-            f"margins must not be negative (fence {fence_margin_m} m, no-fly {nofly_margin_m} m)"
-        )
+    if not (fence_margin_m >= 0 and nofly_margin_m >= 0) or not math.isfinite(
+            fence_margin_m + nofly_margin_m):
+        raise PlanningError(f"margins must be finite and not negative (fence {fence_margin_m} m, "
+                            f"no-fly {nofly_margin_m} m)")
     inside = local.geofence
     if fence_margin_m > 0:
         inside = inside.buffer(-fence_margin_m * MARGIN_INFLATION)
@@ -125,9 +127,11 @@ def free_region(local: LocalField, fence_margin_m: float, nofly_margin_m: float)
 def rasterize(local: LocalField, resolution_m: float, fence_margin_m: float,
               nofly_margin_m: float, grid_angle: float | str = "auto") -> Grid:
     """Rasterize the field's free space (see the module docstring for the method)."""
-    if not resolution_m > 0:
-        raise PlanningError(f"resolution_m must be positive, got {resolution_m}")
+    if not (resolution_m > 0 and math.isfinite(resolution_m)):
+        raise PlanningError(f"resolution_m must be a positive number, got {resolution_m}")
     angle = auto_grid_angle(local.geofence) if grid_angle == "auto" else float(grid_angle)
+    if not math.isfinite(angle):
+        raise PlanningError(f"grid angle must be a finite number of degrees, got {grid_angle}")
     region_local = free_region(local, fence_margin_m, nofly_margin_m)
     if region_local.is_empty:
         raise PlanningError("no free area is left once the fence and no-fly margins are applied")
@@ -138,6 +142,9 @@ def rasterize(local: LocalField, resolution_m: float, fence_margin_m: float,
     snap = SNAP_M / resolution_m
     cols = max(1, math.ceil((umax - umin) / resolution_m - snap))
     rows = max(1, math.ceil((vmax - vmin) / resolution_m - snap))
+    if rows * cols > MAX_CELLS:
+        raise PlanningError(f"a {resolution_m:g} m grid over this field has {rows * cols:,} cells "
+                            f"(at most {MAX_CELLS:,}); use a coarser --resolution-m")
     free = _free_cells(region, umin, vmin, resolution_m, rows, cols)
     if not free.any():
         raise PlanningError(

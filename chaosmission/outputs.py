@@ -2,14 +2,15 @@
 
 Everything is first written into a hidden temporary folder beside the target and only
 then moved into place, so that a failure at any point leaves no half-written folder.
-An existing folder is replaced only when it is itself a chaosmission output (it holds a
-report.json), never a folder of someone else's files.
+An existing folder is replaced only when it holds nothing but a plan folder's own files
+(path.geojson, report.json, preview.png, sortie-NN.*), never a folder of someone else's.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterable
@@ -19,6 +20,7 @@ import numpy as np
 import shapely
 from shapely.geometry import mapping
 
+from chaosmission.atomic import current_umask
 from chaosmission.decomposition import Rect
 from chaosmission.errors import ChaosmissionError
 from chaosmission.pipeline import Plan
@@ -153,18 +155,39 @@ def write_core(plan: Plan, folder: Path) -> None:
     write_json(folder / "report.json", report(plan))
 
 
+# What a plan folder holds; a folder holding anything else is never replaced.
+OUTPUT_NAME = re.compile(r"(path\.geojson|report\.json|preview\.png|"
+                         r"sortie-\d{2,}\.(plan|waypoints|geojson))")
+
+
+def check_output_folder(out_dir: Path) -> None:
+    """Refuse an --out that is a file, or a folder holding anything but a plan's files."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a folder; choose a new --out folder")
+    if out_dir.is_dir():
+        foreign = sorted(p.name for p in out_dir.iterdir() if not OUTPUT_NAME.fullmatch(p.name))
+        if foreign:
+            raise OutputError(f"{out_dir}: folder exists and is not a chaosmission output "
+                              f"(it holds {foreign[0]}); choose an empty or new --out folder")
+
+
 def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (write_core,)) -> Path:
     """Run every writer into a temporary folder, then move it to ``out_dir`` in one rename."""
     out_dir = Path(out_dir)
-    if out_dir.exists() and any(out_dir.iterdir()) and not (out_dir / "report.json").exists():
-        raise OutputError(f"{out_dir}: folder exists and is not a chaosmission output; "
-                          "choose an empty or new --out folder")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    check_output_folder(out_dir)
     try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    except OSError as exc:
+        raise OutputError(f"{out_dir}: cannot create the folder ({exc.strerror})") from None
+    try:
+        staging.chmod(0o777 & ~current_umask())
         for write in writers:
             write(plan, staging)
         _swap_in(staging, out_dir)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise OutputError(f"{out_dir}: cannot write the plan folder ({exc.strerror})") from None
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

@@ -11,7 +11,7 @@ from __future__ import annotations
 import secrets
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TypeVar
 
 import numpy as np
@@ -88,6 +88,24 @@ class Plan:
     metrics: Metrics
     gate: GateResult
     timings_s: dict[str, float] = field(default_factory=dict)
+    original: LocalField | None = None
+
+    def check(self, points_xy: np.ndarray, describe=None) -> GateResult:
+        """The safety gate for any polyline of this plan (local metres): see :func:`gate`."""
+        return gate(points_xy, self.settings, self.local, self.original, describe)
+
+
+def gate(points_xy: np.ndarray, settings: PlanSettings, local: LocalField,
+         original: LocalField | None = None, describe=None) -> GateResult:
+    """Check a polyline with the plan's margins against the planned shapes and, when the
+    field was simplified to fit a vehicle's fence storage, against the user's original
+    shapes too: the simplification itself is then checked, not trusted."""
+    result = check_path(points_xy, local, settings.fence_margin_m, settings.nofly_margin_m,
+                        describe)
+    if original is not None:
+        check_path(points_xy, original, settings.fence_margin_m, settings.nofly_margin_m,
+                   describe)
+    return result
 
 
 def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
@@ -97,8 +115,13 @@ def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
     return result
 
 
-def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None) -> Plan:
-    """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`."""
+def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None,
+               original: Field | None = None) -> Plan:
+    """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`.
+
+    ``original`` is the user's field when ``source`` is its simplified (fence-fitted)
+    version: every leg is then checked against both.
+    """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}
     field_in = _timed(timings, "load", lambda: load_field(source)) if isinstance(
@@ -125,13 +148,14 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         complete=until is not None if settings.complete is None else settings.complete,
         targets=_targets(settings, parts)))
     xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
-    gate = _timed(timings, "safety_gate", lambda: check_path(
-        xy, local, settings.fence_margin_m, settings.nofly_margin_m))
+    original_local = None if original is None else project_field(
+        original.geofence, original.nofly, original.home, local.frame)
+    checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local, original_local))
     metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
                                                          settings.speed_m_s))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
-                gate, timings)
+                checked, timings, original_local)
 
 
 def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
@@ -160,6 +184,8 @@ def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:
 def _start_point(parts: Decomposition, local: LocalField, settings: PlanSettings,
                  rng: np.random.Generator) -> tuple[float, float]:
     """The paper's (x0, y0) in the grid frame: given, else home, else uniform in the free area."""
+    if settings.start_xy and local.home is not None:
+        _start_point(parts, local, replace(settings, start_xy=None), rng)  # home must be free
     given = settings.start_xy or local.home
     if given is not None:
         u, v = parts.grid.to_grid_frame(np.array(given[0]), np.array(given[1]))

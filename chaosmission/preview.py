@@ -136,17 +136,23 @@ def draw_patrol(ax, plan: Plan, patrol: Patrol) -> None:
         transitions.append(segments[is_transition])
         home_legs.append(segments[~is_chaotic])
     width = 0.5 if sum(len(c) for c in chaotic) > 2000 else 0.9
-    ax.add_collection(LineCollection(_stack(chaotic), colors=colours, lw=width,
-                                     label="chaotic path (colour = sortie)"))
-    ax.add_collection(LineCollection(_stack(transitions), colors="black", lw=0.6 * width,
-                                     alpha=0.7, linestyles="--", label="transitions"))
-    ax.add_collection(LineCollection(_stack(home_legs), colors="0.25", lw=0.9,
-                                     linestyles=":", label="legs to/from home"))
+    _add_lines(ax, _stack(chaotic), colors=colours, lw=width,
+               label="chaotic path (colour = sortie)")
+    _add_lines(ax, _stack(transitions), colors="black", lw=0.6 * width, alpha=0.7,
+               linestyles="--", label="transitions")
+    _add_lines(ax, _stack(home_legs), colors="0.25", lw=0.9, linestyles=":",
+               label="legs to/from home")
     hx, hy = patrol.home_xy
     ax.plot([hx], [hy], marker="*", ms=14, color="tab:blue", mec="black", ls="none",
             label="home" if patrol.home_source == "field" else "home (path start)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.9)
     ax.set_title("field, sub-regions and sorties")
+
+
+def _add_lines(ax, segments: np.ndarray, **style) -> None:
+    """A LineCollection, left out when empty (an empty one breaks the legend)."""
+    if len(segments):
+        ax.add_collection(LineCollection(segments, **style))
 
 
 def leg_kinds(plan: Plan, sortie: Sortie) -> tuple[np.ndarray, np.ndarray]:

@@ -20,6 +20,7 @@ returned, written or uploaded.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,19 +53,32 @@ def legs(points: np.ndarray) -> np.ndarray:
 
 
 def check_path(points_xy: np.ndarray, local: LocalField, fence_margin_m: float,
-               nofly_margin_m: float, describe=None) -> GateResult:
+               nofly_margin_m: float, describe=None,
+               tolerance_m: float = TOLERANCE_M) -> GateResult:
     """Check every leg of a local-frame polyline; raise SafetyViolation on the first bad one.
 
-    ``describe(i)`` may name leg ``i`` for the message (e.g. its lon/lat and sortie).
+    Every point is checked too (a zero-length leg or a one-point path has no length to
+    measure outside the fence). ``describe(i)`` may name leg ``i`` for the message.
     """
-    segs = legs(points_xy)
-    if len(segs) == 0:
+    points = np.asarray(points_xy, float).reshape(-1, 2)
+    for name, margin in (("fence", fence_margin_m), ("no-fly", nofly_margin_m)):
+        if not (math.isfinite(margin) and margin >= 0):
+            raise SafetyViolation(f"safety gate: the {name} margin {margin} m is not a finite "
+                                  "distance >= 0")
+    if not np.isfinite(points).all():
+        bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+        raise SafetyViolation(f"safety gate: waypoint {bad} has no finite position")
+    if len(points) == 0:
         return GateResult(0, float("inf"), float("inf"))
+    segs = legs(np.vstack([points, points[-1:]]) if len(points) == 1 else points)
     fence = local.geofence
     shapely.prepare(fence)
     outside = shapely.length(shapely.difference(segs, fence))
+    outside_point = ~shapely.covered_by(shapely.points(points), fence.buffer(tolerance_m))
+    stray = np.zeros(len(segs), dtype=bool)
+    stray[np.minimum(np.flatnonzero(outside_point), len(segs) - 1)] = True
     fence_clear = shapely.distance(segs, fence.boundary)
-    bad_fence = (outside > TOLERANCE_M) | (fence_clear < fence_margin_m - TOLERANCE_M)
+    bad_fence = stray | (outside > tolerance_m) | (fence_clear < fence_margin_m - tolerance_m)
     _raise_first(bad_fence, "leaves the geofence" if fence_margin_m == 0 else
                  f"comes closer than the {fence_margin_m:g} m margin to the geofence edge "
                  "or leaves it", segs, fence_clear, describe)
@@ -73,9 +87,9 @@ def check_path(points_xy: np.ndarray, local: LocalField, fence_margin_m: float,
         shapely.prepare(zone)
         clear = shapely.distance(segs, zone)
         if nofly_margin_m > 0:
-            bad = clear < nofly_margin_m - TOLERANCE_M
+            bad = clear < nofly_margin_m - tolerance_m
         else:
-            bad = shapely.intersects(segs, zone.buffer(-TOLERANCE_M, join_style="mitre"))
+            bad = shapely.intersects(segs, zone.buffer(-tolerance_m, join_style="mitre"))
         _raise_first(bad, f"enters no-fly zone {index}" + (
             f" or its {nofly_margin_m:g} m margin" if nofly_margin_m > 0 else ""),
             segs, clear, describe)
@@ -101,12 +115,33 @@ def _leg_text(seg) -> str:
 
 
 
+# Commands a bundle may hold besides the positional ones: they do not move the vehicle.
+# Anything else (DO_JUMP, DO_REPOSITION, DO_LAND_START, ...) changes where it flies in a way
+# the gate cannot follow, so a mission holding one is refused.
+STATIONARY_COMMANDS = frozenset({
+    MAV.MAV_CMD_DO_CHANGE_SPEED, MAV.MAV_CMD_DO_SET_CAM_TRIGG_DIST,
+    MAV.MAV_CMD_DO_DIGICAM_CONTROL, MAV.MAV_CMD_DO_MOUNT_CONTROL, MAV.MAV_CMD_DO_SET_SERVO,
+    MAV.MAV_CMD_DO_SET_RELAY, MAV.MAV_CMD_NAV_DELAY, MAV.MAV_CMD_CONDITION_DELAY,
+    MAV.MAV_CMD_CONDITION_YAW, MAV.MAV_CMD_IMAGE_START_CAPTURE,
+    MAV.MAV_CMD_IMAGE_STOP_CAPTURE, MAV.MAV_CMD_VIDEO_START_CAPTURE,
+    MAV.MAV_CMD_VIDEO_STOP_CAPTURE, MAV.MAV_CMD_DO_SET_ROI_LOCATION,
+    MAV.MAV_CMD_DO_SET_ROI_NONE, MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+})
+MAV_CMD_NAMES = {value: entry.name for value, entry in MAV.enums["MAV_CMD"].items()}
+# Positions in mission items are stored to 1e-7 degree (up to 1.1 cm): the bundle gate
+# allows that much, no more.
+BUNDLE_TOLERANCE_M = 0.02
+
+
 def check_bundle(bundle: MissionBundle) -> GateResult:
     """Re-run the gate on what is about to be sent to a vehicle, also for a foreign .plan.
 
-    The legs are home, every item the mission flies to, and home again after an RTL; they
-    are checked against the bundle's own fence (what the vehicle will enforce), with no
-    extra margin, since a foreign plan does not say which margins it was planned with.
+    The legs are home, every item the mission flies to, and after an RTL the legs to home
+    and to every rally point (a vehicle returns to the nearest one); every rally point must
+    lie in the free area too. They are checked against the bundle's own fence (what the
+    vehicle will enforce), with no extra margin, since a foreign plan does not say which
+    margins it was planned with. A command that moves the vehicle in a way the gate cannot
+    follow (a jump, a reposition) is refused.
     """
     inclusion, exclusion = fence_polygons(bundle.fence)
     if not inclusion:
@@ -115,15 +150,39 @@ def check_bundle(bundle: MissionBundle) -> GateResult:
     fence = shapely.union_all(inclusion)
     if not isinstance(fence, Polygon):
         raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
-    stops = _flown_stops(bundle)
+    _refuse_unfollowable(bundle)
     frame = frame_centred_on(fence)
     local = LocalField(frame, frame.geometry_to_local(fence),
                        tuple(frame.geometry_to_local(z) for z in exclusion), None)
-    lat = np.array([s[1] for s in stops])
-    lon = np.array([s[2] for s in stops])
-    xy = np.column_stack(frame.to_local(lon, lat))
-    return check_path(xy, local, 0.0, 0.0,
-                      describe=lambda i: f"({stops[i][0]} -> {stops[i + 1][0]})")
+
+    def check(stops: list[tuple[str, float, float]]) -> GateResult:
+        lat = np.array([s[1] for s in stops])
+        lon = np.array([s[2] for s in stops])
+        xy = np.column_stack(frame.to_local(lon, lat))
+        return check_path(xy, local, 0.0, 0.0, tolerance_m=BUNDLE_TOLERANCE_M,
+                          describe=lambda i: f"({stops[i][0]} -> "
+                                             f"{stops[min(i + 1, len(stops) - 1)][0]})")
+
+    stops = _flown_stops(bundle)
+    result = check(stops)
+    rally = [(f"rally point {item.seq}", item.lat_deg, item.lon_deg) for item in bundle.rally]
+    for point in rally:
+        check([point])
+    for k, stop in enumerate(stops[1:], start=1):
+        if stop[0].endswith("RTL"):
+            for point in rally:
+                check([stops[k - 1], point])
+    return result
+
+
+def _refuse_unfollowable(bundle: MissionBundle) -> None:
+    for item in bundle.mission:
+        if item.command in POSITIONAL_COMMANDS or item.command in STATIONARY_COMMANDS or (
+                item.command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            continue
+        name = MAV_CMD_NAMES.get(item.command, str(item.command))
+        raise SafetyViolation(f"mission item {item.seq}: {name} changes where the vehicle "
+                              "flies in a way the safety gate cannot follow; refusing to send")
 
 
 def _flown_stops(bundle: MissionBundle) -> list[tuple[str, float, float]]:

@@ -33,7 +33,7 @@ from chaosmission.metrics import covered_cells, sample_polyline
 from chaosmission.mission import MissionSettings, count_items
 from chaosmission.pipeline import Plan
 from chaosmission.routing import Point, Router
-from chaosmission.safety import GateResult, check_path
+from chaosmission.safety import GateResult
 
 # Defaults, and why:
 # - 500 items: PX4's default mission storage (ArduPilot on a 16 KiB board holds ~650).
@@ -314,8 +314,7 @@ class _Splitter:
     def _straight_home_safe(self, point: Point) -> bool:
         xy = np.column_stack(self.plan.grid.to_local(*np.array([point, self.home]).T))
         try:
-            check_path(xy, self.plan.local, self.plan.settings.fence_margin_m,
-                       self.plan.settings.nofly_margin_m)
+            self.plan.check(xy)
         except SafetyViolation:
             return False
         return True
@@ -326,8 +325,7 @@ class _Splitter:
             return (f"of sortie {index} (lat {lat0:.7f}, lon {lon0:.7f}) -> "
                     f"(lat {lat1:.7f}, lon {lon1:.7f})")
 
-        s = self.plan.settings
-        return check_path(xy, self.plan.local, s.fence_margin_m, s.nofly_margin_m, describe)
+        return self.plan.check(xy, describe)
 
     def _cover(self, uv: np.ndarray) -> tuple[float, float]:
         """Fractions of the free cells this sortie newly covers, and covered after it."""

@@ -80,3 +80,31 @@ def test_every_option_is_documented_in_help(capsys):
     for option in ("--seed", "--k", "--n1", "--loops", "--order", "--resolution-m",
                    "--fence-margin-m", "--nofly-margin-m", "--swath-m", "--grid-angle"):
         assert option in text
+
+
+@pytest.mark.parametrize("option", [["--fence-margin-m", "nan"], ["--swath-m", "inf"],
+                                    ["--grid-angle", "nan"], ["--seed", "-1"],
+                                    ["--resolution-m", "1e-9"], ["--nofly-margin-m", "-1"]])
+def test_numbers_that_cannot_be_planned_with_are_one_line_errors(tmp_path, capsys, option):
+    assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(tmp_path / "o"),
+                 *option]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("chaosmission: ") and err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_folder_with_a_stray_report_json_is_not_replaced(tmp_path, capsys):
+    out = tmp_path / "docs"
+    (out / "sub").mkdir(parents=True)
+    (out / "report.json").write_text("{}")
+    (out / "thesis.txt").write_text("keep")
+    assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(out)]) == 2
+    assert "thesis.txt" in capsys.readouterr().err or (out / "thesis.txt").exists()
+    assert (out / "thesis.txt").read_text() == "keep" and (out / "sub").is_dir()
+
+
+def test_an_out_path_that_is_a_file_is_refused_before_planning(tmp_path, capsys):
+    target = tmp_path / "afile"
+    target.write_text("x")
+    assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(target)]) == 2
+    assert "not a folder" in capsys.readouterr().err and target.read_text() == "x"

@@ -8,7 +8,6 @@ import json
 import pytest
 import shapely
 
-from chaosmission import sorties as sorties_module
 from chaosmission.cli import main
 from chaosmission.errors import SafetyViolation
 from chaosmission.exports import fit_field_for_vehicle
@@ -16,6 +15,7 @@ from chaosmission.fence import fence_item_count
 from chaosmission.field import load_field
 from chaosmission.items import MAV
 from chaosmission.mission import mission_positions
+from chaosmission.pipeline import Plan
 from chaosmission.qgc_plan import read_plan
 from chaosmission.sortie_geojson import read_sortie_geojson
 from chaosmission.waypoints_file import read_waypoints
@@ -79,7 +79,7 @@ def test_an_unsafe_sortie_writes_nothing(tmp_path, monkeypatch, capsys):
     def unsafe(*args, **kwargs):
         raise SafetyViolation("safety gate: leg 3 of sortie 1 enters no-fly zone 0")
 
-    monkeypatch.setattr(sorties_module, "check_path", unsafe)
+    monkeypatch.setattr(Plan, "check", unsafe)  # the gate every sortie goes through
     out = tmp_path / "unsafe"
     assert main(["plan", FARM, "--out", str(out), "--seed", "3"]) == 3
     assert not out.exists() and list(tmp_path.iterdir()) == []

@@ -108,3 +108,64 @@ def test_bundle_gate_passes_a_planned_sortie_and_refuses_a_missing_fence(tmp_pat
     assert check_bundle(bundle).legs >= 40
     with pytest.raises(SafetyViolation, match="no inclusion geofence"):
         check_bundle(dataclasses.replace(bundle, fence=()))
+
+
+def test_points_are_checked_too_not_only_leg_lengths():
+    with pytest.raises(SafetyViolation, match="leaves the geofence"):
+        check_path(np.array([[500.0, 500.0], [500.0, 500.0]]), PAPER_FIELD, 0.0, 0.0)
+    with pytest.raises(SafetyViolation, match="leaves the geofence"):
+        check_path(np.array([[500.0, 500.0]]), PAPER_FIELD, 0.0, 0.0)
+    with pytest.raises(SafetyViolation, match="no finite position"):
+        check_path(np.array([[10.0, 10.0], [np.nan, 5.0]]), PAPER_FIELD, 0.0, 0.0)
+    with pytest.raises(SafetyViolation, match="not a finite distance"):
+        check_path(np.array([[10.0, 10.0], [20.0, 10.0]]), PAPER_FIELD, float("nan"), 0.0)
+
+
+def _farm_bundle(tmp_path):
+    from chaosmission.cli import main
+    from chaosmission.qgc_plan import read_plan
+    from tests.conftest import MISSIONS
+
+    assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
+                 "--out", str(tmp_path / "o"), "--format", "plan"]) == 0
+    return read_plan(tmp_path / "o" / "sortie-01.plan")
+
+
+def test_bundle_gate_refuses_jumps_and_rally_points_outside_the_fence(tmp_path):
+    import dataclasses
+
+    from chaosmission.items import MAV
+    from chaosmission.safety import check_bundle
+
+    bundle = _farm_bundle(tmp_path)
+    jump = dataclasses.replace(bundle.mission[3], command=MAV.MAV_CMD_DO_JUMP, x=0, y=0)
+    mission = (*bundle.mission[:3], jump, *bundle.mission[4:])
+    with pytest.raises(SafetyViolation, match="MAV_CMD_DO_JUMP"):
+        check_bundle(dataclasses.replace(bundle, mission=mission))
+    far = dataclasses.replace(bundle.rally[0], x=bundle.rally[0].x + 200_000)  # ~2 km north
+    with pytest.raises(SafetyViolation, match="rally point 0"):
+        check_bundle(dataclasses.replace(bundle, rally=(far,)))
+
+
+def test_fence_fitting_is_checked_against_the_original_shapes(tmp_path):
+    """Fitting farm's fence into 14 items once grew a zone across the map; every leg is now
+    gated against the user's zones too, with the full margin."""
+    import json
+
+    from chaosmission.cli import main
+    from chaosmission.field import load_field
+    from chaosmission.projection import frame_centred_on
+    from tests.conftest import MISSIONS
+
+    out = tmp_path / "fit14"
+    assert main(["plan", str(MISSIONS / "farm.geojson"), "--out", str(out), "--seed", "2",
+                 "--max-fence-items", "14", "--format", "geojson"]) == 0
+    field = load_field(MISSIONS / "farm.geojson")
+    frame = frame_centred_on(field.geofence)
+    zones = shapely.union_all([frame.geometry_to_local(z) for z in field.nofly])
+    for sortie in sorted(out.glob("sortie-*.geojson")):
+        line = next(f for f in json.loads(sortie.read_text())["features"]
+                    if f["geometry"]["type"] == "LineString")
+        lon, lat = np.array(line["geometry"]["coordinates"]).T
+        x, y = frame.to_local(lon, lat)
+        assert shapely.distance(shapely.LineString(np.column_stack([x, y])), zones) >= 9.98

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from chaosmission.coverage import ORDERS
@@ -10,7 +11,7 @@ from chaosmission.errors import ChaosmissionError
 from chaosmission.exports import add_mission_options, export_writers, load_fitted_field
 from chaosmission.guided import DEFAULT_CANDIDATES
 from chaosmission.metrics import DEFAULT_SWATH_M
-from chaosmission.outputs import write_core, write_plan_folder
+from chaosmission.outputs import check_output_folder, write_core, write_plan_folder
 from chaosmission.pipeline import (
     DEFAULT_FENCE_MARGIN_M,
     DEFAULT_N1,
@@ -84,8 +85,29 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help="guided: no lap of each sub-region's edges on its first visit")
 
 
+FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
+MAX_N1 = 10_000_000
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Refuse values that parse but cannot be planned with: not finite, negative, huge."""
+    for name in FINITE_OPTIONS:
+        if not math.isfinite(getattr(args, name)):
+            raise UsageError(f"--{name.replace('_', '-')} must be a finite number")
+    if isinstance(args.grid_angle, float) and not math.isfinite(args.grid_angle):
+        raise UsageError("--grid-angle must be 'auto' or a finite number of degrees")
+    for name in ("fence_margin_m", "nofly_margin_m"):
+        if getattr(args, name) < 0:
+            raise UsageError(f"--{name.replace('_', '-')} must not be negative")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed must be a non-negative integer")
+    if args.n1 > MAX_N1:
+        raise UsageError(f"--n1 must be at most {MAX_N1}")
+
+
 def settings_from(args: argparse.Namespace) -> PlanSettings:
     """The PlanSettings the parsed options ask for."""
+    _check_numbers(args)
     for name in ("n1", "loops"):
         if getattr(args, name) < 1:
             raise UsageError(f"--{name} must be at least 1, got {getattr(args, name)}")
@@ -114,10 +136,11 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
 def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
     """Plan ``args.field`` with the parsed options and write the plan folder ``out_dir``."""
     settings = settings_from(args)
-    field, fit, timings = load_fitted_field(args.field, getattr(args, "max_fence_items", None),
-                                            settings)
+    check_output_folder(out_dir)  # before the planning work, not after it
+    given, fitted, fit, timings = load_fitted_field(
+        args.field, getattr(args, "max_fence_items", None), settings)
     writers = [write_core, *export_writers(args, fit)]  # refuses bad mission options first
-    plan = plan_field(field, settings)
+    plan = plan_field(fitted, settings, original=None if fitted is given else given)
     plan.timings_s.update(timings)
     return plan, write_plan_folder(plan, out_dir, writers)
 
