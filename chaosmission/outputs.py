@@ -201,5 +201,9 @@ def _swap_in(staging: Path, out_dir: Path) -> None:
     old = out_dir.with_name(f".{out_dir.name}.old")
     shutil.rmtree(old, ignore_errors=True)
     out_dir.rename(old)
-    staging.rename(out_dir)
+    try:
+        staging.rename(out_dir)
+    except OSError:
+        old.rename(out_dir)  # put the previous plan back
+        raise
     shutil.rmtree(old, ignore_errors=True)
