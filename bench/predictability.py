@@ -45,7 +45,12 @@ from common import (  # noqa: E402
 
 from chaosmission.chaos import TWO_PI, AffineMap, iterate  # noqa: E402
 from chaosmission.coverage import PaperPolicy, cover  # noqa: E402
-from chaosmission.guided import GuidedPolicy, interior, key_from_seed  # noqa: E402
+from chaosmission.guided import (  # noqa: E402
+    COMPLETION_DRAWS,
+    GuidedPolicy,
+    interior,
+    key_from_seed,
+)
 
 NOISE_M = 1.0
 SAMPLES = 64
@@ -109,9 +114,9 @@ class ObservedGuided(GuidedPolicy):
         self.record = record
         self._context = None
 
-    def _candidates(self, rect, margin=None):
+    def _keyed_points(self, rect, margin):
         self._context = (rect, margin)
-        return super()._candidates(rect, margin)
+        return super()._keyed_points(rect, margin)
 
     def cover(self, rect, point, n):
         self._bar = True
@@ -128,16 +133,17 @@ class ObservedGuided(GuidedPolicy):
 
     def _predict(self, rect, margin, bar: bool) -> np.ndarray:
         last = self.record.noisy(self.last)
-        m = len(self.orbits.states)
+        completion = margin == 0.0
+        m = len(self.orbits.states) * (COMPLETION_DRAWS if completion else 1)
         chosen = []
         for _ in range(20):
             states = self.record.rng.uniform(0, TWO_PI, (SAMPLES * m, 2))
             if self.warp:
                 states = np.pi * (1.0 - np.cos(states / 2.0))
-            target = interior(rect, self.margin if margin is None else margin)
+            target = interior(rect, margin)
             points = np.column_stack(AffineMap.onto(target).from_domain(states[:, 0],
                                                                         states[:, 1]))
-            if margin == 0.0:  # completion: the uncovered cell centre nearest each point
+            if completion:  # the uncovered cell centre nearest each point
                 points = self._nearest_uncovered(rect, points)
             lengths = np.maximum(np.hypot(*(points - last).T), self.min_leg)
             score = (self.raster.gains(tuple(last), points) / lengths).reshape(SAMPLES, m)

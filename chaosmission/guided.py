@@ -44,8 +44,9 @@ safety zones and transitions of at most two steps:
   :mod:`chaosmission.transitions`), so the safety argument is unchanged.
 * ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
   completion phase then flies, sub-region by sub-region, to uncovered cell centres: each
-  waypoint is the best of the uncovered centres nearest to the keyed candidates, so every
-  leg covers at least one more cell (100 % in finite length) and the order stays secret.
+  waypoint is the best of the uncovered centres nearest to a few draws of the keyed
+  candidates, so every leg covers at least one more cell (100 % in finite length) and the
+  order stays secret.
 """
 
 from __future__ import annotations
@@ -71,6 +72,9 @@ LEAVE_BELOW = 0.25
 PATIENCE = 3
 BAR_DECAY = 0.7
 MAX_GUIDED_LOOPS = 20
+# The completion phase picks among this many draws of the keyed candidates: it has few
+# cells left to aim at, and more choice shortens its legs.
+COMPLETION_DRAWS = 4
 Point = tuple[float, float]
 
 
@@ -197,13 +201,17 @@ class GuidedPolicy:
         """The next candidate of every orbit in ``rect`` shrunk by ``margin`` (default half
         a swath) and its new cells per metre.
         """
+        points = self._keyed_points(rect, self.margin if margin is None else margin)
+        return points, self._score(points)
+
+    def _keyed_points(self, rect: Rect, margin: float) -> np.ndarray:
+        """Every orbit's next state, warped and mapped onto ``rect`` shrunk by ``margin``."""
         states = self.orbits.advance()
         if self.warp:  # arcsine warp: waypoints crowd towards the edges, as in Li et al.
             states = np.pi * (1.0 - np.cos(states / 2.0))
         # A collapsed side has scale 0 in Eq. 3: the candidates then lie on the centre line.
-        affine = AffineMap.onto(interior(rect, self.margin if margin is None else margin))
-        points = np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
-        return points, self._score(points)
+        affine = AffineMap.onto(interior(rect, margin))
+        return np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
 
     def _score(self, points: np.ndarray) -> np.ndarray:
         """New cells per metre of each leg from the current point (legs shorter than a
@@ -212,8 +220,10 @@ class GuidedPolicy:
         return self.raster.gains(self.last, points) / lengths
 
     def _take(self, points: np.ndarray, score: np.ndarray) -> Point:
+        """Fly the best candidate and re-key the orbit it came from (points come in draws
+        of one per orbit, so that is its index modulo the number of orbits)."""
         best = int(np.argmax(score))
-        self.orbits.rekey(best)
+        self.orbits.rekey(best % len(self.orbits.states))
         return self._fly((float(points[best, 0]), float(points[best, 1])))
 
     def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
@@ -322,9 +332,9 @@ class GuidedPolicy:
 
     def complete(self, region: SubRegion, point: Point) -> np.ndarray:
         """Cover every uncovered free cell of ``region`` (or up to the goal). Each waypoint
-        is the best, by new cells per metre, of the uncovered cell centres nearest to the
-        keyed candidates: every leg covers at least one more cell, so this ends, and the
-        order still depends on the secret.
+        is the best, by new cells per metre, of the uncovered cell centres nearest to
+        ``COMPLETION_DRAWS`` draws of the keyed candidates: every leg covers at least one
+        more cell, so this ends, and the order still depends on the secret.
         """
         todo = self._cells(region.rect)
         r = self.raster.grid.resolution_m
@@ -333,7 +343,8 @@ class GuidedPolicy:
             j, i = np.nonzero(todo)
             centres = np.column_stack([region.rect.u0 + (i + 0.5) * r,
                                        region.rect.v0 + (j + 0.5) * r])
-            keyed, _ = self._candidates(region.rect, margin=0.0)
+            keyed = np.vstack([self._keyed_points(region.rect, 0.0)
+                               for _ in range(COMPLETION_DRAWS)])
             nearest = np.argmin(np.hypot(centres[None, :, 0] - keyed[:, None, 0],
                                          centres[None, :, 1] - keyed[:, None, 1]), axis=1)
             targets = centres[nearest]
