@@ -17,7 +17,7 @@ import shapely
 
 from chaosmission.coverage import cover
 from chaosmission.decomposition import Rect, SubRegion
-from chaosmission.metrics import first_cover_leg, path_length
+from chaosmission.metrics import legs_reaching, path_length
 from chaosmission.pipeline import Plan, PlanSettings, plan_field
 from chaosmission.projection import LocalField, LocalFrame
 from chaosmission.routing import route
@@ -77,17 +77,13 @@ def lengths_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = 
     region's edge, outside every sub-region), as a multiple of A / w (nan where the path
     never reaches the level)."""
     grid, swath = plan.grid, plan.settings.swath_m
-    first = first_cover_leg(grid, uv, swath)[grid.free]
     ends = np.cumsum(np.hypot(*np.diff(uv, axis=0).T))
-    legs = np.sort(first[first >= 0])
     ideal = grid.free_area_m2 / swath
     out = []
-    for level in levels:
-        needed = math.ceil(level * len(first))
-        if needed > len(legs):
+    for leg in legs_reaching(grid, uv, swath, levels):
+        if leg is None:
             out.append(math.nan)
             continue
-        leg = int(legs[needed - 1])
         home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
             uv[0]]
         back = path_length(np.vstack([uv[leg + 1], home]))

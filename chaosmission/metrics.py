@@ -138,18 +138,23 @@ def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     return first.reshape(grid.shape)
 
 
+def legs_reaching(grid: Grid, uv: np.ndarray, swath_m: float,
+                  levels: tuple[float, ...]) -> list[int | None]:
+    """Per level, the leg at whose end the covered share of free cells first reaches it
+    (None where the path never does)."""
+    first = first_cover_leg(grid, uv, swath_m)[grid.free]
+    legs = np.sort(first[first >= 0])
+    needed = [math.ceil(level * len(first)) for level in levels]
+    return [int(legs[n - 1]) if 0 < n <= len(legs) else None for n in needed]
+
+
 def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
                         levels: tuple[float, ...]) -> list[float]:
     """Path length at which the covered share of free cells first reaches each level (nan
     where it never does)."""
-    first = first_cover_leg(grid, uv, swath_m)[grid.free]
     ends = np.cumsum(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T))
-    legs = np.sort(first[first >= 0])
-    out = []
-    for level in levels:
-        needed = math.ceil(level * len(first))
-        out.append(float(ends[legs[needed - 1]]) if 0 < needed <= len(legs) else math.nan)
-    return out
+    return [math.nan if leg is None else float(ends[leg])
+            for leg in legs_reaching(grid, uv, swath_m, levels)]
 
 
 def flown_coverage(plan, lon: np.ndarray, lat: np.ndarray) -> float:

@@ -812,16 +812,3 @@ async def upload_bundle_async(
             bundle, source=source, capacity=capacity, hooks=hooks
         )
 
-
-def upload_bundle(
-    bundle: MissionBundle,
-    settings: LinkSettings,
-    *,
-    source: str,
-    capacity: Mapping[int, int] | None = None,
-    hooks: Hooks | None = None,
-) -> UploadReport:
-    """Blocking :func:`upload_bundle_async` for callers without an event loop."""
-    return asyncio.run(
-        upload_bundle_async(bundle, settings, source=source, capacity=capacity, hooks=hooks)
-    )
