@@ -9,24 +9,33 @@ seed. Before every waypoint it predicts the next one as well as it can:
 * uniform random waypoints: the centre of the rectangle (the geometric median of a
   uniform point);
 * guided: the orbits it has not seen are uniform on the torus to it (their states come
-  from a keyed PRF and the one revealed by each waypoint is re-keyed), so it draws many
-  candidate sets, applies the exact choice rule with the true coverage (more than it can
-  know) and predicts the geometric median of the choices; a perimeter lap's corners it
-  knows, except the lap's secret direction.
+  from a keyed PRF and the one revealed by each waypoint is re-keyed), so it runs the
+  policy's own choice rule from its noisy view of the current point with the true
+  coverage (more than it can know) on many candidate sets of its own: first the greedy
+  choices, whose geometric median stands in for the planner's estimate of the observer's
+  guess, then the rule's choices away from that, and predicts their geometric median
+  (approximately: its own 64-set estimate stands in for the planner's 16-set one, and
+  pooled draws of an orbit count as independent states).
+  A perimeter lap's corners it knows, except the lap's secret direction.
 
-The figure is its median error divided by the median error of guessing a uniform random
-point in the same rectangle: 1 means the observer learns nothing usable, 0 that it knows
-the next waypoint. The trade-off: more candidates cover faster but are easier to guess.
+The figure is the median of its errors over every waypoint of every seed, divided by the
+median error of guessing a uniform random point in the same rectangle: 1 means the
+observer learns nothing usable, 0 that it knows the next waypoint. No waypoint
+distribution scores much above 0.85 against a centre guess (uniform points score 0.78;
+points crowded towards the corners, up to about 0.89). Printed per phase too. The
+trade-off: more candidates cover faster but are easier to guess.
 
-    python bench/predictability.py            # square, 5 seeds
-    python bench/predictability.py --quick    # 2 seeds
+    python bench/predictability.py            # square, 12 seeds
+    python bench/predictability.py --quick    # 3 seeds
+    python bench/predictability.py --fields   # paper_case, farm, random-0
 
-Writes bench/out/predictability.csv.
+Writes bench/out/predictability.csv (bench/out/predictability_fields.csv with --fields).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -38,17 +47,20 @@ from common import (  # noqa: E402
     REPO,
     UniformPolicy,
     lengths_to_levels,
+    mission_cases,
     plan,
+    random_case,
     square_case,
     write_csv,
 )
 
-from chaosmission.chaos import TWO_PI, AffineMap, iterate  # noqa: E402
+from chaosmission.chaos import iterate  # noqa: E402
 from chaosmission.coverage import PaperPolicy, cover  # noqa: E402
 from chaosmission.guided import (  # noqa: E402
-    COMPLETION_DRAWS,
+    ACCEPT_SHARE,
+    DEFAULT_CANDIDATES,
     GuidedPolicy,
-    interior,
+    geometric_median,
     key_from_seed,
 )
 
@@ -56,34 +68,45 @@ NOISE_M = 1.0
 SAMPLES = 64
 
 
-def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
-    """Weiszfeld's iteration: the point minimising the sum of distances."""
-    guess = points.mean(axis=0)
-    for _ in range(iterations):
-        d = np.maximum(np.hypot(*(points - guess).T), 1e-9)
-        guess = (points / d[:, None]).sum(axis=0) / (1.0 / d).sum()
-    return guess
-
-
 class Record:
-    """Observer errors and uniform-guess errors, one per waypoint."""
+    """Observer errors and uniform-guess errors, one per waypoint, with its phase."""
 
     def __init__(self, seed: int) -> None:
         self.rng = np.random.default_rng(seed)
         self.observer: list[float] = []
         self.uniform: list[float] = []
+        self.centre: list[float] = []
+        self.phase: list[str] = []
 
-    def add(self, predicted, actual, rect) -> None:
+    def add(self, predicted, actual, rect, phase: str) -> None:
         guess = (self.rng.uniform(rect.u0, rect.u1), self.rng.uniform(rect.v0, rect.v1))
         self.observer.append(float(np.hypot(*(np.asarray(predicted) - actual))))
         self.uniform.append(float(np.hypot(*(np.asarray(guess) - actual))))
+        centre = ((rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2)
+        self.centre.append(float(np.hypot(*(np.asarray(centre) - actual))))
+        self.phase.append(phase)
 
     def noisy(self, point) -> np.ndarray:
         return np.asarray(point) + self.rng.normal(0.0, NOISE_M, 2)
 
-    @property
-    def ratio(self) -> float:
-        return float(np.median(self.observer) / np.median(self.uniform))
+
+def ratios(records: list[Record]) -> dict[str, float]:
+    """Median observer error / median uniform-guess error, pooled over the records: over
+    every waypoint ("all") and per phase; and over every waypoint against the error of
+    always guessing the rectangle's centre ("vs_centre", the best guess of an observer who
+    knows only the sub-region: 1 for uniform random waypoints)."""
+    observer = np.concatenate([r.observer for r in records])
+    uniform = np.concatenate([r.uniform for r in records])
+    centre = np.concatenate([r.centre for r in records])
+    phase = np.concatenate([r.phase for r in records])
+    out = {"all": float(np.median(observer) / np.median(uniform)),
+           "vs_centre": float(np.median(observer) / np.median(centre))}
+    for name in ("coverage", "transition", "lap", "completion"):
+        mine = phase == name
+        out[name] = float(np.median(observer[mine]) / np.median(uniform[mine])) if (
+            mine.any()) else math.nan
+        out[f"{name}_share"] = float(mine.mean())
+    return out
 
 
 class ObservedPaper(PaperPolicy):
@@ -93,144 +116,159 @@ class ObservedPaper(PaperPolicy):
         super().__init__(k)
         self.record = record
 
-    def step(self, rect, point):
+    def _observed(self, rect, point, phase):
         actual = iterate(rect, point, self.k)
-        self.record.add(iterate(rect, tuple(self.record.noisy(point)), self.k), actual, rect)
+        self.record.add(iterate(rect, tuple(self.record.noisy(point)), self.k), actual, rect,
+                        phase)
         return actual
+
+    def step(self, rect, point):
+        return self._observed(rect, point, "transition")
 
     def cover(self, rect, point, n):
         points = []
         for _ in range(n):
-            point = self.step(rect, point)
+            point = self._observed(rect, point, "coverage")
             points.append(point)
         return np.array(points).reshape(-1, 2)
 
 
 class ObservedGuided(GuidedPolicy):
-    """The guided policy, with the observer simulating its choice before each waypoint."""
+    """The guided policy, with the observer running its choice rule before each waypoint."""
 
     def __init__(self, record: Record, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.record = record
-        self._context = None
-
-    def _keyed_points(self, rect, margin):
-        self._context = (rect, margin)
-        return super()._keyed_points(rect, margin)
+        self._phase = "coverage"
 
     def cover(self, rect, point, n):
-        self._bar = True
-        try:
-            return super().cover(rect, point, n)
-        finally:
-            self._bar = False
+        self._phase = "coverage"
+        return super().cover(rect, point, n)
 
-    def _take(self, points, score):
-        rect, margin = self._context
-        predicted = self._predict(rect, margin, getattr(self, "_bar", False))
-        self.record.add(predicted, points[int(np.argmax(score))], rect)
-        return super()._take(points, score)
+    def step(self, rect, point):
+        self._phase = "transition"
+        return super().step(rect, point)
 
-    def _predict(self, rect, margin, bar: bool) -> np.ndarray:
-        last = self.record.noisy(self.last)
-        completion = margin == 0.0
-        m = len(self.orbits.states) * (COMPLETION_DRAWS if completion else 1)
-        chosen = []
-        for _ in range(20):
-            states = self.record.rng.uniform(0, TWO_PI, (SAMPLES * m, 2))
-            if self.warp:
-                states = np.pi * (1.0 - np.cos(states / 2.0))
-            target = interior(rect, margin)
-            points = np.column_stack(AffineMap.onto(target).from_domain(states[:, 0],
-                                                                        states[:, 1]))
-            if completion:  # the uncovered cell centre nearest each point
-                points = self._nearest_uncovered(rect, points)
-            lengths = np.maximum(np.hypot(*(points - last).T), self.min_leg)
-            score = (self.raster.gains(tuple(last), points) / lengths).reshape(SAMPLES, m)
-            points = points.reshape(SAMPLES, m, 2)
-            keep = score.max(axis=1) >= (self.leave_below * self.fresh_rate if bar else -1)
-            picks = points[np.arange(SAMPLES), score.argmax(axis=1)][keep]
-            chosen.extend(picks)
-            if len(chosen) >= SAMPLES:
-                break
-        return geometric_median(np.array(chosen)) if chosen else np.array(
-            [(rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2])
+    def complete(self, region, point):
+        self._phase = "completion"
+        return super().complete(region, point)
 
-    def _nearest_uncovered(self, rect, points):
-        todo = self._cells(rect)
-        j, i = np.nonzero(todo)
-        r = self.raster.grid.resolution_m
-        centres = np.column_stack([rect.u0 + (i + 0.5) * r, rect.v0 + (j + 0.5) * r])
-        if not len(centres):
-            return points
-        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
-                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
-        return centres[nearest]
+    def _take(self, draw, points, score):
+        rng = self.record.rng
+        last = tuple(self.record.noisy(self.last))
+        chosen = self.choices(draw, last, rng, SAMPLES, self.guess(draw, last, rng, SAMPLES))
+        predicted = geometric_median(chosen) if len(chosen) else np.array(
+            [(draw.rect.u0 + draw.rect.u1) / 2, (draw.rect.v0 + draw.rect.v1) / 2])
+        actual = super()._take(draw, points, score)
+        self.record.add(predicted, np.asarray(actual), draw.rect, self._phase)
+        return actual
 
     def perimeter(self, rect, point):
         lap = super().perimeter(rect, point)
         for k, corner in enumerate(lap):
+            guess = corner
             if k == 1 and len(lap) == 5:  # the secret direction: the observer guesses one
                 guess = lap[1] if self.record.rng.random() < 0.5 else lap[3]
-                self.record.add(guess, corner, rect)
-            else:
-                self.record.add(corner, corner, rect)
+            self.record.add(guess, corner, rect, "lap")
         return lap
 
 
-def observe(case, method: str, seed: int, candidates: int = 8, **options
-            ) -> tuple[float, list[float]]:
-    """(observer error ratio, lengths to 90/95/99 %) for one method and seed."""
+def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES, **options
+            ) -> tuple[Record, list[float]]:
+    """(the observer's record, lengths to 90/95/99 %) for one method and seed."""
     record = Record(seed + 1000)
     base = plan(case, seed=seed, method="paper", n1=10)
     grid, parts = base.grid, base.decomposition
     start = tuple(base.path.uv[0])
+    # As the pipeline does: guided iterations go to sub-regions with room for a pattern.
+    roomy = [r.id for r in parts.subregions if min(r.rect.width, r.rect.height) >= case.swath_m]
     rng = np.random.default_rng(seed)
     if method == "paper":
-        policy = ObservedPaper(record)
-        path = cover(parts, start, 3000, 1, "cw", rng, policy)
+        path = cover(parts, start, 3000, 1, "cw", rng, ObservedPaper(record))
     elif method == "uniform":
         class ObservedUniform(UniformPolicy):
             def _point(self, rect):
                 actual = super()._point(rect)
-                record.add(((rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2), actual, rect)
+                record.add(((rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2), actual, rect,
+                           "coverage")
                 return actual
 
         path = cover(parts, start, 3000, 1, "cw", rng, ObservedUniform(rng))
     else:
         policy = ObservedGuided(record, grid, case.swath_m, key_from_seed(seed + 2**64),
                                 candidates, until_coverage=0.995, **options)
-        path = cover(parts, start, 420, 100_000, "cw", rng, policy, complete=True)
-    lengths = lengths_to_levels(base, path.uv)
-    return record.ratio, lengths
+        path = cover(parts, start, 420, 100_000, "cw", rng, policy, complete=True,
+                     targets=roomy or None)
+    return record, lengths_to_levels(base, path.uv)
+
+
+FIELD_RUNS = [("paper", {}), ("uniform", {}),
+              ("guided", {"candidates": DEFAULT_CANDIDATES, "accept_share": 1.0}),
+              ("guided", {"candidates": DEFAULT_CANDIDATES})]
+RUNS = [("paper", {}), ("uniform", {})] + [
+    ("guided", {"candidates": m, "accept_share": 1.0}) for m in (1, 4, 8)] + [
+    ("guided", {"candidates": m}) for m in (1, 2, 3, 4, 6, 8, 16)] + [
+    ("guided", {"candidates": DEFAULT_CANDIDATES, "accept_share": a}) for a in (0.6, 0.7, 0.9)]
+
+
+def label(method: str, options: dict) -> str:
+    """A run's name in the table: the method, candidates and acceptance share."""
+    if method != "guided":
+        return method
+    share = options.get("accept_share", ACCEPT_SHARE)
+    rule = "greedy" if share == 1.0 else f"share {share:g}"
+    return f"guided {options['candidates']}, {rule}"
+
+
+def measure(case, seeds: int, runs) -> list[dict]:
+    """Print and return one table row per run on ``case``."""
+    rows = []
+    print(f"\n{case.name}, swath {case.swath_m:g} m, {seeds} seeds, observer noise "
+          f"{NOISE_M:g} m; observer error / uniform-guess error, pooled medians")
+    print(f"  {'method':22} {'all':>5} {'centre':>6} {'cover':>6} {'trans':>6} {'lap':>5} "
+          f"{'compl':>6} {'compl%':>7} {'L90':>6} {'L95':>6} {'L99':>6}")
+    for method, options in runs:
+        start = time.perf_counter()
+        records, lengths = [], []
+        for seed in range(seeds):
+            record, lens = observe(case, method, seed, **options)
+            records.append(record)
+            lengths.append(lens)
+        med = np.nanmedian(np.array(lengths), axis=0)
+        r = ratios(records)
+        name = label(method, options)
+        rows.append({"case": case.name, "method": name, "observer_ratio": r["all"],
+                     "observer_vs_centre": r["vs_centre"], "coverage": r["coverage"],
+                     "transition": r["transition"], "lap": r["lap"],
+                     "completion": r["completion"],
+                     "completion_waypoint_share": r["completion_share"],
+                     "L90": med[0], "L95": med[1], "L99": med[2]})
+        print(f"  {name:22} {r['all']:5.2f} {r['vs_centre']:6.2f} {r['coverage']:6.2f} "
+              f"{r['transition']:6.2f} {r['lap']:5.2f} {r['completion']:6.2f} "
+              f"{100 * r['completion_share']:6.0f}% {med[0]:6.2f} {med[1]:6.2f} {med[2]:6.2f}"
+              f"   ({time.perf_counter() - start:.0f} s)", flush=True)
+    return rows
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="2 seeds instead of 5")
-    parser.add_argument("--csv", default=str(REPO / "bench" / "out" / "predictability.csv"))
+    parser.add_argument("--quick", action="store_true", help="3 seeds instead of 12")
+    parser.add_argument("--fields", action="store_true",
+                        help="missions/paper_case, missions/farm and random-0 (3 seeds, the "
+                             "baselines, greed and the default) instead of the square")
+    parser.add_argument("--csv", default=None, help="where to write the table")
     args = parser.parse_args()
-    case = square_case()
-    seeds = 2 if args.quick else 5
+    name = "predictability_fields.csv" if args.fields else "predictability.csv"
+    csv_path = args.csv or str(REPO / "bench" / "out" / name)
+    if args.fields:
+        cases = [c for c in mission_cases() if c.name in ("paper_case", "farm")]
+        jobs = [(c, 3, FIELD_RUNS) for c in cases + [random_case(0)]]
+    else:
+        jobs = [(square_case(), 3 if args.quick else 12, RUNS)]
     rows = []
-    runs = [("paper", 0), ("uniform", 0)] + [("guided", m) for m in (1, 2, 3, 4, 6, 8, 16)]
-    print(f"square 100 m x 100 m, swath {case.swath_m:g} m, {seeds} seeds, observer noise "
-          f"{NOISE_M:g} m")
-    print(f"  {'method':14} {'observer/uniform':>17} {'L90':>7} {'L95':>7} {'L99':>7}")
-    for method, m in runs:
-        start = time.perf_counter()
-        ratios, lengths = [], []
-        for seed in range(seeds):
-            ratio, lens = observe(case, method, seed, m or 8)
-            ratios.append(ratio)
-            lengths.append(lens)
-        med = np.nanmedian(np.array(lengths), axis=0)
-        name = f"guided, {m} cand." if method == "guided" else method
-        rows.append({"method": method, "candidates": m or "", "observer_ratio":
-                     float(np.median(ratios)), "L90": med[0], "L95": med[1], "L99": med[2]})
-        print(f"  {name:14} {np.median(ratios):17.2f} {med[0]:7.2f} {med[1]:7.2f} "
-              f"{med[2]:7.2f}   ({time.perf_counter() - start:.0f} s)")
-    write_csv(args.csv, rows)
+    for case, seeds, runs in jobs:
+        rows += measure(case, seeds, runs)
+    write_csv(csv_path, rows)
 
 
 if __name__ == "__main__":

@@ -14,10 +14,19 @@ safety zones and transitions of at most two steps:
   every orbit's next state goes through an arcsine warp (x -> pi (1 - cos(x / 2)), which
   crowds points towards the edges, as Li et al.'s earlier planners did) and Eq. 3's
   affine map onto the target rectangle shrunk by half a swath (a side too short for that
-  collapses to its centre line). The waypoint is the candidate that covers the most not
-  yet covered free cells per metre flown. More candidates cover faster but make the
-  choice easier to guess: the knob trades coverage per metre against predictability
-  (``bench/predictability.py`` prints the curve).
+  collapses to its centre line).
+* The choice plays the observer against itself. Every candidate within ``ACCEPT_SHARE``
+  of the best new-cells-per-metre is acceptable; if more than one is, the planner
+  estimates where an observer who knows all of this and the coverage so far (but not the
+  key) would guess the next waypoint: the geometric median of the greedy choices among
+  ``GUESS_SETS`` candidate sets drawn uniformly on the torus. It flies the acceptable
+  candidate farthest from that guess. Greed alone sends the waypoint where the most
+  ground is left, which an observer who knows the coverage can work out too; within the
+  acceptable set, going where the observer would not look costs little coverage (a leg
+  gives up at most a fraction 1 - share of the best candidate's new cells per metre) and
+  spreads the waypoints. More candidates cover
+  faster but make the choice easier to guess: the knob trades coverage per metre against
+  predictability (``bench/predictability.py`` prints the curve).
 * A draw whose best candidate would add less than ``LEAVE_BELOW`` of fresh ground's cells
   per metre is not flown; after ``PATIENCE`` such draws in a row the sub-region is left.
   Later loops visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable
@@ -34,25 +43,30 @@ safety zones and transitions of at most two steps:
   states it has never seen, drawn from PRF outputs: recovering the key from them would
   mean distinguishing BLAKE2b's keyed output from random, and the waypoints it did see
   carry no information about the next state of any orbit. The lap directions come from
-  the PRF too. What the observer can still exploit is the choice rule itself (it knows
-  the coverage so far), which is why the number of candidates is kept moderate.
+  the PRF too, and so does the random generator behind the planner's estimate of the
+  observer's guess. What the observer can still exploit is the choice rule itself (it
+  knows the coverage so far), which is why the number of candidates is kept moderate and
+  the choice steers away from its guess.
 * Every waypoint is a Standard-map iterate (K = 8, largest Lyapunov exponent > 0) of its
   orbit, through a fixed smooth warp; every point of every sub-region can be drawn, since
   the map is onto the torus.
-* Transitions use the same keyed candidates, mapped onto the safety zone and then onto
-  the landing part of the target: any point of those rectangles is safe (see
-  :mod:`chaosmission.transitions`), so the safety argument is unchanged.
+* Transitions use the same keyed candidates (the best of ``TRANSITION_DRAWS`` draws, no
+  steering: a hop inside a small zone hides little and its length recurs at every change
+  of sub-region), mapped onto the safety zone and then onto the landing part of the
+  target: any point of those rectangles is safe (see :mod:`chaosmission.transitions`), so
+  the safety argument is unchanged.
 * ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
   completion phase then flies, sub-region by sub-region, to uncovered cell centres: each
-  waypoint is the best of the uncovered centres nearest to a few draws of the keyed
-  candidates, so every leg covers at least one more cell (100 % in finite length) and the
-  order stays secret.
+  waypoint is chosen, by the same rule, among the uncovered centres nearest to a few
+  draws of the keyed candidates, so every leg covers at least one more cell (100 % in
+  finite length) and the order stays secret.
 """
 
 from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -74,8 +88,57 @@ BAR_DECAY = 0.7
 MAX_GUIDED_LOOPS = 20
 # The completion phase picks among this many draws of the keyed candidates: it has few
 # cells left to aim at, and more choice shortens its legs.
-COMPLETION_DRAWS = 4
+COMPLETION_DRAWS = 2
+# Candidates within this share of the best new cells per metre are all acceptable; the one
+# flown is the acceptable candidate farthest from the observer's likely guess.
+ACCEPT_SHARE = 0.8
+# A transition step takes the best of this many draws instead: it is a short hop inside a
+# small safety zone, where steering away from a guess hides little and costs length at every
+# change of sub-region.
+TRANSITION_DRAWS = 2
+# Candidate sets drawn to estimate that guess, and the rounds of drawing allowed when too
+# few sets pass the bar.
+GUESS_SETS = 16
+GUESS_ROUNDS = 8
 Point = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Draw:
+    """What a set of candidates is drawn for: the rectangle and its inset, how many
+    draws of every orbit are pooled, whether each candidate snaps to the nearest uncovered
+    cell centre (completion), the least new cells per metre the best candidate must add
+    for the set to be flown (0: any), and whether the choice steers away from the
+    observer's guess (else it is greedy)."""
+
+    rect: Rect
+    margin: float
+    pooled: int = 1
+    snap: bool = False
+    bar: float = 0.0
+    steer: bool = True
+
+
+def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Weiszfeld's iteration: the point with the least summed distance to ``points``,
+    the best single guess of a point drawn from them."""
+    guess = points.mean(axis=0)
+    for _ in range(iterations):
+        d = np.maximum(np.hypot(*(points - guess).T), 1e-9)
+        guess = (points / d[:, None]).sum(axis=0) / (1.0 / d).sum()
+    return guess
+
+
+def pick(points: np.ndarray, score: np.ndarray, guess: np.ndarray | None,
+         accept_share: float = ACCEPT_SHARE) -> np.ndarray:
+    """Per candidate set (rows of ``points`` (s, k, 2) and ``score`` (s, k)), the index
+    of the candidate flown: the best if ``guess`` is None, else the acceptable candidate
+    (within ``accept_share`` of the row's best score) farthest from ``guess``."""
+    if guess is None:
+        return score.argmax(axis=1)
+    acceptable = score >= accept_share * score.max(axis=1, keepdims=True)
+    distance = np.hypot(points[..., 0] - guess[0], points[..., 1] - guess[1])
+    return np.where(acceptable, distance, -1.0).argmax(axis=1)
 
 
 class KeyedOrbits:
@@ -89,10 +152,14 @@ class KeyedOrbits:
         self.k = k
         self.states = np.array([self._fresh() for _ in range(count)])
 
-    def _fresh(self) -> tuple[float, float]:
+    def _digest(self) -> bytes:
         digest = hashlib.blake2b(self._counter.to_bytes(16, "big"), key=self._key,
                                  digest_size=16).digest()
         self._counter += 1
+        return digest
+
+    def _fresh(self) -> tuple[float, float]:
+        digest = self._digest()
         a, b = int.from_bytes(digest[:8], "big"), int.from_bytes(digest[8:], "big")
         return a / 2**64 * TWO_PI, b / 2**64 * TWO_PI
 
@@ -103,6 +170,10 @@ class KeyedOrbits:
         y = np.mod(y + x, TWO_PI)
         self.states = np.column_stack([x, y])
         return self.states
+
+    def generator(self) -> np.random.Generator:
+        """A random generator seeded from the PRF (secret like the states)."""
+        return np.random.default_rng(int.from_bytes(self._digest(), "big"))
 
     def coin(self) -> bool:
         """A secret fair coin from the PRF."""
@@ -169,16 +240,21 @@ class GuidedPolicy:
 
     def __init__(self, grid: Grid, swath_m: float, key: bytes, candidates: int = DEFAULT_CANDIDATES,
                  k: float = DEFAULT_K, perimeter: bool = True,
-                 until_coverage: float | None = None, warp: bool = True) -> None:
+                 until_coverage: float | None = None, warp: bool = True,
+                 accept_share: float = ACCEPT_SHARE) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
+        if not 0.0 < accept_share <= 1.0:
+            raise ValueError(f"accept_share must be in (0, 1], got {accept_share}")
         self.margin = swath_m / 2.0
         self.raster = CoverageRaster(grid, swath_m / 2.0)
         self.orbits = KeyedOrbits(key, candidates, k)
+        self._guess_rng = self.orbits.generator()
         self.min_leg = swath_m
         self.revisit_share = REVISIT_SHARE
         self.fresh_rate = swath_m / grid.resolution_m**2  # new cells per metre, fresh ground
         self.leave_below = LEAVE_BELOW
+        self.accept_share = accept_share
         self._loops = 0
         self.lap = perimeter
         self.warp = warp
@@ -196,33 +272,81 @@ class GuidedPolicy:
         self.last = start
         self._fly(start)
 
-    def _candidates(self, rect: Rect, margin: float | None = None
-                    ) -> tuple[np.ndarray, np.ndarray]:
-        """The next candidate of every orbit in ``rect`` shrunk by ``margin`` (default half
-        a swath) and its new cells per metre.
-        """
-        points = self._keyed_points(rect, self.margin if margin is None else margin)
-        return points, self._score(points)
-
-    def _keyed_points(self, rect: Rect, margin: float) -> np.ndarray:
-        """Every orbit's next state, warped and mapped onto ``rect`` shrunk by ``margin``."""
-        states = self.orbits.advance()
-        if self.warp:  # arcsine warp: waypoints crowd towards the edges, as in Li et al.
+    def place(self, states: np.ndarray, draw: Draw) -> np.ndarray:
+        """Torus states (n, 2) as candidate waypoints of ``draw``: the arcsine warp (the
+        waypoints crowd towards the edges, as in Li et al.), Eq. 3's affine map onto the
+        rectangle shrunk by the draw's margin (a collapsed side has scale 0, so the
+        candidates lie on its centre line) and, in the completion, the snap to the nearest
+        uncovered cell centre."""
+        if self.warp:
             states = np.pi * (1.0 - np.cos(states / 2.0))
-        # A collapsed side has scale 0 in Eq. 3: the candidates then lie on the centre line.
-        affine = AffineMap.onto(interior(rect, margin))
-        return np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
+        affine = AffineMap.onto(interior(draw.rect, draw.margin))
+        points = np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
+        return self._snap(draw.rect, points) if draw.snap else points
 
-    def _score(self, points: np.ndarray) -> np.ndarray:
-        """New cells per metre of each leg from the current point (legs shorter than a
-        swath count as a swath long)."""
-        lengths = np.maximum(np.hypot(*(points - np.asarray(self.last)).T), self.min_leg)
-        return self.raster.gains(self.last, points) / lengths
+    def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
+        """The uncovered cell centre of ``rect`` nearest to each point."""
+        j, i = np.nonzero(self._cells(rect))
+        if not len(i):
+            return points
+        r = self.raster.grid.resolution_m
+        centres = np.column_stack([rect.u0 + (i + 0.5) * r, rect.v0 + (j + 0.5) * r])
+        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
+                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
+        return centres[nearest]
 
-    def _take(self, points: np.ndarray, score: np.ndarray) -> Point:
-        """Fly the best candidate and re-key the orbit it came from (points come in draws
-        of one per orbit, so that is its index modulo the number of orbits)."""
-        best = int(np.argmax(score))
+    def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray]:
+        """The next keyed candidates (``pooled`` steps of every orbit) and their scores."""
+        states = np.vstack([self.orbits.advance() for _ in range(draw.pooled)])
+        points = self.place(states, draw)
+        return points, self.score(self.last, points)
+
+    def score(self, start: Point, points: np.ndarray) -> np.ndarray:
+        """New cells per metre of each leg from ``start`` (legs shorter than a swath count
+        as a swath long)."""
+        lengths = np.maximum(np.hypot(*(points - np.asarray(start)).T), self.min_leg)
+        return self.raster.gains(start, points) / lengths
+
+    def choices(self, draw: Draw, start: Point, rng: np.random.Generator, sets: int,
+                guess: np.ndarray | None = None) -> np.ndarray:
+        """Where the choice rule goes from ``start`` with candidate sets drawn from
+        ``rng`` instead of the key (uniform on the torus, as the keyed states are to
+        anyone without the key): the greedy choice if ``guess`` is None or the draw does
+        not steer, else the acceptable candidate farthest from ``guess``. Sets whose best
+        fails the draw's bar are not flown, so they are dropped. This is what an observer
+        can simulate."""
+        guess = guess if draw.steer else None
+        k = len(self.orbits.states) * draw.pooled
+        chosen: list[np.ndarray] = []
+        for _ in range(GUESS_ROUNDS):
+            points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw)
+            score = self.score(start, points).reshape(sets, k)
+            points = points.reshape(sets, k, 2)
+            flown = score.max(axis=1) >= draw.bar
+            index = pick(points[flown], score[flown], guess, self.accept_share)
+            chosen.append(points[flown][np.arange(len(index)), index])
+            if sum(map(len, chosen)) >= sets:
+                break
+        return np.vstack(chosen)
+
+    def guess(self, draw: Draw, start: Point, rng: np.random.Generator,
+              sets: int | None = None) -> np.ndarray:
+        """The observer's likely guess of the next waypoint from ``start``: the geometric
+        median of the greedy choices among ``sets`` candidate sets (default
+        ``GUESS_SETS``; the rectangle's centre if no set passes the bar)."""
+        chosen = self.choices(draw, start, rng, GUESS_SETS if sets is None else sets)
+        if not len(chosen):
+            return np.array([(draw.rect.u0 + draw.rect.u1) / 2, (draw.rect.v0 + draw.rect.v1) / 2])
+        return geometric_median(chosen)
+
+    def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray) -> Point:
+        """Fly the candidate the choice rule picks and re-key the orbit it came from
+        (draws are pooled in blocks of one point per orbit, so that is its index modulo
+        the number of orbits)."""
+        guess = None
+        if draw.steer and (score >= self.accept_share * score.max()).sum() > 1:
+            guess = self.guess(draw, self.last, self._guess_rng)
+        best = int(pick(points[None], score[None], guess, self.accept_share)[0])
         self.orbits.rekey(best % len(self.orbits.states))
         return self._fly((float(points[best, 0]), float(points[best, 1])))
 
@@ -266,12 +390,13 @@ class GuidedPolicy:
         misses = 0
         while (len(points) < n and misses < PATIENCE and not self.done()
                and not self._finished(rect)):
-            candidates, score = self._candidates(rect)
-            if score.max() < self.leave_below * self.fresh_rate:
+            draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate)
+            candidates, score = self._draw(draw)
+            if score.max() < draw.bar:
                 misses += 1
                 continue
             misses = 0
-            points.append(self._take(candidates, score))
+            points.append(self._take(draw, candidates, score))
         return np.array(points).reshape(-1, 2)
 
     def _finished(self, rect: Rect) -> bool:
@@ -302,8 +427,10 @@ class GuidedPolicy:
         return self._reach_cache[rect]
 
     def step(self, rect: Rect, point: Point) -> Point:
-        """One transition step: the best keyed candidate in ``rect``."""
-        return self._take(*self._candidates(rect))
+        """One transition step: the best of ``TRANSITION_DRAWS`` draws of the keyed
+        candidates in ``rect``."""
+        draw = Draw(rect, self.margin, pooled=TRANSITION_DRAWS, steer=False)
+        return self._take(draw, *self._draw(draw))
 
     def done(self) -> bool:
         """True once the coverage goal, if any, is reached."""
@@ -332,21 +459,13 @@ class GuidedPolicy:
 
     def complete(self, region: SubRegion, point: Point) -> np.ndarray:
         """Cover every uncovered free cell of ``region`` (or up to the goal). Each waypoint
-        is the best, by new cells per metre, of the uncovered cell centres nearest to
+        is chosen by the rule above among the uncovered cell centres nearest to
         ``COMPLETION_DRAWS`` draws of the keyed candidates: every leg covers at least one
         more cell, so this ends, and the order still depends on the secret.
         """
+        draw = Draw(region.rect, 0.0, pooled=COMPLETION_DRAWS, snap=True)
         todo = self._cells(region.rect)
-        r = self.raster.grid.resolution_m
         points: list[Point] = []
         while todo.any() and not self.done():
-            j, i = np.nonzero(todo)
-            centres = np.column_stack([region.rect.u0 + (i + 0.5) * r,
-                                       region.rect.v0 + (j + 0.5) * r])
-            keyed = np.vstack([self._keyed_points(region.rect, 0.0)
-                               for _ in range(COMPLETION_DRAWS)])
-            nearest = np.argmin(np.hypot(centres[None, :, 0] - keyed[:, None, 0],
-                                         centres[None, :, 1] - keyed[:, None, 1]), axis=1)
-            targets = centres[nearest]
-            points.append(self._take(targets, self._score(targets)))
+            points.append(self._take(draw, *self._draw(draw)))
         return np.array(points).reshape(-1, 2)

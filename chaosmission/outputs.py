@@ -98,6 +98,7 @@ def report(plan: Plan) -> dict:
         "evenness_cv": m.evenness_cv,
         "method": s.method,
         "candidates": s.candidates if s.method == "guided" else None,
+        "accept_share": s.accept_share if s.method == "guided" else None,
         "secret_bits": max(plan.seed.bit_length(), 128) if s.seed is None else
         plan.seed.bit_length(),
         "until_coverage": s.until_coverage,

@@ -22,7 +22,7 @@ from chaosmission.decomposition import Decomposition, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
 from chaosmission.grid import Grid, rasterize
-from chaosmission.guided import DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
+from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
 from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
 from chaosmission.projection import LocalField, project_field
 from chaosmission.safety import GateResult, check_path
@@ -54,6 +54,7 @@ class PlanSettings:
 
     method: str = "guided"
     candidates: int = DEFAULT_CANDIDATES
+    accept_share: float = ACCEPT_SHARE
     perimeter: bool = True
     until_coverage: float | None = None
     complete: bool | None = None
@@ -167,7 +168,8 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
     if settings.method != "guided":
         raise PlanningError(f"method must be 'guided' or 'paper', got {settings.method!r}")
     return GuidedPolicy(grid, settings.swath_m, key_from_seed(seed), settings.candidates,
-                        settings.k, settings.perimeter, settings.until_coverage)
+                        settings.k, settings.perimeter, settings.until_coverage,
+                        accept_share=settings.accept_share)
 
 
 def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:

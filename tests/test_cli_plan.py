@@ -78,13 +78,16 @@ def test_every_option_is_documented_in_help(capsys):
         main(["plan", "--help"])
     text = capsys.readouterr().out
     for option in ("--seed", "--k", "--n1", "--loops", "--order", "--resolution-m",
-                   "--fence-margin-m", "--nofly-margin-m", "--swath-m", "--grid-angle"):
+                   "--fence-margin-m", "--nofly-margin-m", "--swath-m", "--grid-angle",
+                   "--candidates", "--accept-share"):
         assert option in text
 
 
 @pytest.mark.parametrize("option", [["--fence-margin-m", "nan"], ["--swath-m", "inf"],
                                     ["--grid-angle", "nan"], ["--seed", "-1"],
-                                    ["--resolution-m", "1e-9"], ["--nofly-margin-m", "-1"]])
+                                    ["--resolution-m", "1e-9"], ["--nofly-margin-m", "-1"],
+                                    ["--accept-share", "0"], ["--accept-share", "nan"],
+                                    ["--accept-share", "1.5"]])
 def test_numbers_that_cannot_be_planned_with_are_one_line_errors(tmp_path, capsys, option):
     assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(tmp_path / "o"),
                  *option]) == 2

@@ -52,13 +52,31 @@ def test_free_cells_are_exactly_the_cells_inside_the_free_region(field):
         grid = rasterize(field, 2.0, 0.0, 0.0, "auto")
     except PlanningError:
         return
+    assert_exact(grid)
+
+
+def assert_exact(grid) -> None:
+    """Free cells lie in the free region (up to the micrometre the grid snaps by) and
+    blocked cells reach out of it."""
     region = grid.free_region
     free = cell_boxes(grid, grid.free)
     # Inner: every free cell lies in the free region (up to round-off).
     assert shapely.covered_by(free, region.buffer(1e-6)).all()
-    # Exact: every blocked cell inside the grid really meets the blocked set's interior.
+    # Exact: no blocked cell lies inside the free region (a cell the blocked set enters by a
+    # round-off sliver, too thin for an area test, counts as entered).
     blocked = cell_boxes(grid, ~grid.free)
-    assert (shapely.area(shapely.difference(blocked, region)) > 1e-9).all()
+    assert not shapely.covered_by(blocked, region).any()
+
+
+def test_a_zero_width_spike_in_the_fence_blocks_only_the_cells_it_touches():
+    """Found by hypothesis: a fence whose edge doubles back along itself (a spike of
+    zero width) blocks a cell that the blocked set enters by a 6e-16 m² sliver."""
+    fence = shapely.Polygon([(42, 0), (-34.44917546851815, 25.734302196470132),
+                             (2.970962470043522, 41.894789437370285),
+                             (59, 1.1951824969957223e-113), (71, 9.090945372522058e-122)])
+    grid = rasterize(LocalField(PAPER_FRAME, fence, (), None), 2.0, 0.0, 0.0, "auto")
+    assert_exact(grid)
+    assert grid.free.sum() > 100
 
 
 def test_negative_margin_and_empty_field_are_errors():

@@ -5,12 +5,24 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from chaosmission.chaos import iterate
 from chaosmission.coverage import COMPLETION, COVERAGE, PERIMETER
 from chaosmission.decomposition import Rect
 from chaosmission.errors import PlanningError
-from chaosmission.guided import KeyedOrbits, interior, key_from_seed
+from chaosmission.grid import rasterize
+from chaosmission.guided import (
+    Draw,
+    GuidedPolicy,
+    KeyedOrbits,
+    geometric_median,
+    interior,
+    key_from_seed,
+    pick,
+)
 from chaosmission.metrics import length_for_coverage
 from chaosmission.pipeline import PlanSettings, plan_field
 from chaosmission.projection import LocalField
@@ -104,3 +116,128 @@ def test_interior_collapses_short_sides_to_their_middle():
 def test_the_paper_method_refuses_coverage_goals():
     with pytest.raises(PlanningError, match="need the guided method"):
         plan_field(SQUARE, PlanSettings(method="paper", until_coverage=0.9, seed=1, **OPEN))
+
+
+def test_without_a_guess_the_pick_is_greedy():
+    points = np.array([[[0, 0], [10, 0], [0, 10]]], float)
+    score = np.array([[1.0, 3.0, 2.0]])
+    assert pick(points, score, None).tolist() == [1]
+
+
+def test_the_pick_is_the_acceptable_candidate_farthest_from_the_guess():
+    points = np.array([[[0, 0], [10, 0], [0, 10], [50, 50]]], float)
+    score = np.array([[1.0, 3.0, 2.5, 2.0]])
+    guess = np.array([0.0, 0.0])
+    # (50, 50) is farthest but scores under 0.8 of the best; (10, 0) and (0, 10) tie at
+    # 10 m and the first is kept.
+    assert pick(points, score, guess, 0.8).tolist() == [1]
+    assert pick(points, score, guess, 0.6).tolist() == [3]
+    assert pick(points, score, guess, 1.0).tolist() == [1]
+
+
+@given(arrays(float, (5, 6), elements=st.floats(0.0, 100.0)),
+       arrays(float, (5, 6, 2), elements=st.floats(-100.0, 100.0)),
+       arrays(float, (2,), elements=st.floats(-100.0, 100.0)),
+       st.floats(0.05, 1.0))
+def test_the_pick_never_gives_up_more_than_the_share(score, points, guess, share):
+    """Whatever the guess, the flown candidate covers at least ``share`` of the best's new
+    cells per metre: steering away from the observer costs at most that."""
+    chosen = pick(points, score, guess, share)
+    best = score.max(axis=1)
+    assert (score[np.arange(5), chosen] >= share * best).all()
+    distance = np.hypot(*(points - guess).transpose(2, 0, 1))
+    acceptable = score >= share * best[:, None]
+    far = np.where(acceptable, distance, -1).max(axis=1)
+    assert np.allclose(distance[np.arange(5), chosen], far)
+
+
+def test_geometric_median_of_a_symmetric_cloud_is_its_centre():
+    square = np.array([[0, 0], [10, 0], [0, 10], [10, 10], [5, 5]], float)
+    np.testing.assert_allclose(geometric_median(square), [5, 5], atol=1e-6)
+    # One far outlier barely moves it (unlike the mean).
+    assert np.hypot(*(geometric_median(np.vstack([square, [[1000, 1000]]])) - 5)) < 3
+
+
+def test_the_planner_flies_the_acceptable_candidate_farthest_from_its_guess(monkeypatch):
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(3), 4)
+    policy.begin((50.0, 50.0))
+    draw = Draw(Rect(0, 0, 100, 100), 2.5)
+    monkeypatch.setattr(policy, "guess", lambda *args, **kwargs: np.array([10.0, 10.0]))
+    points = np.array([[20.0, 20.0], [90.0, 90.0], [60.0, 50.0], [12.0, 10.0]])
+    score = np.array([1.0, 0.85, 0.9, 0.5])
+    assert policy._take(draw, points, score) == (90.0, 90.0)
+    # Greed (share 1) flies the best, and a lone acceptable candidate needs no guess.
+    policy.accept_share = 1.0
+    monkeypatch.setattr(policy, "guess", lambda *args, **kwargs: pytest.fail("no guess"))
+    assert policy._take(draw, points, score) == (20.0, 20.0)
+
+
+def test_the_observer_simulation_follows_the_bar():
+    """Candidate sets whose best misses the bar are not flown, so the simulated choices
+    leave them out: with an impossible bar there is nothing to simulate."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(4), 4)
+    policy.begin((50.0, 50.0))
+    rect = Rect(0, 0, 100, 100)
+    rng = np.random.default_rng(0)
+    assert len(policy.choices(Draw(rect, 2.5), policy.last, rng, 32)) >= 32
+    assert len(policy.choices(Draw(rect, 2.5, bar=1e9), policy.last, rng, 32)) == 0
+    np.testing.assert_allclose(policy.guess(Draw(rect, 2.5, bar=1e9), policy.last, rng),
+                               [50, 50])
+
+
+def test_the_flown_orbit_is_rekeyed_and_the_others_step_on():
+    """With pooled draws the flown candidate's orbit is its index modulo the orbit count:
+    that orbit gets a fresh state, the others keep the state they stepped to."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(9), 4)
+    policy.begin((50.0, 50.0))
+    draw = Draw(Rect(0, 0, 100, 100), 2.5, pooled=2, steer=False)
+    points, score = policy._draw(draw)
+    stepped = policy.orbits.states.copy()
+    best = int(np.argmax(score))
+    assert best == 7  # from the second draw: its orbit is 7 % 4 = 3
+    policy._take(draw, points, score)
+    changed = ~np.all(np.isclose(policy.orbits.states, stepped), axis=1)
+    assert changed.tolist() == [i == best % 4 for i in range(4)]
+
+
+def test_the_planners_guess_draws_come_from_the_key():
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    a, b, c = (GuidedPolicy(grid, 5.0, key_from_seed(s), 4)._guess_rng.random(4)
+               for s in (7, 7, 8))
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_the_observer_model_steers_only_where_the_planner_does():
+    """Given a guess, the simulated choices move away from it; a draw that does not steer
+    (a transition step) simulates greedy choices whatever the guess."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(8), 4)
+    policy.begin((50.0, 50.0))
+    rect = Rect(0, 0, 100, 100)
+    guess = np.array([80.0, 80.0])
+
+    def spread(draw, with_guess):
+        chosen = policy.choices(draw, policy.last, np.random.default_rng(1), 400,
+                                guess if with_guess else None)
+        return np.median(np.hypot(*(chosen - guess).T))
+
+    steering = Draw(rect, 2.5)
+    assert spread(steering, True) > spread(steering, False) + 5.0
+    greedy = Draw(rect, 2.5, steer=False)
+    assert spread(greedy, True) == spread(greedy, False)
+
+
+def test_transition_steps_are_greedy(monkeypatch):
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(9), 4)
+    policy.begin((50.0, 50.0))
+    monkeypatch.setattr(policy, "guess", lambda *args, **kwargs: pytest.fail("steered"))
+    drawn = []
+    original = policy._draw
+    monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
+    policy.step(Rect(0, 0, 20, 20), policy.last)
+    assert drawn[0].steer is False and drawn[0].pooled == 2

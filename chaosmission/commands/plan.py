@@ -9,7 +9,7 @@ from pathlib import Path
 from chaosmission.coverage import ORDERS
 from chaosmission.errors import ChaosmissionError
 from chaosmission.exports import add_mission_options, export_writers, load_fitted_field
-from chaosmission.guided import DEFAULT_CANDIDATES
+from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES
 from chaosmission.metrics import DEFAULT_SWATH_M
 from chaosmission.outputs import check_output_folder, write_core, write_plan_folder
 from chaosmission.pipeline import (
@@ -76,6 +76,12 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--candidates", type=int, default=DEFAULT_CANDIDATES,
                    help=f"guided: keyed orbits to choose each waypoint from (default "
                         f"{DEFAULT_CANDIDATES}); more cover faster but are easier to predict")
+    g.add_argument("--accept-share", type=float, default=ACCEPT_SHARE, metavar="S",
+                   help=f"guided: candidates within this share (0-1] of the best coverage per "
+                        f"metre may be flown, the one farthest from an observer's likely guess "
+                        f"is (default {ACCEPT_SHARE:g}); 1 is pure greed; lower gives up more "
+                        f"coverage per metre for room to steer (bench/predictability.py "
+                        f"prints the trade-off)")
     g.add_argument("--until-coverage", type=float, default=None, metavar="F",
                    help="guided: fly loops until this share of the free cells is covered "
                         "(0-1], then complete it; replaces --loops")
@@ -119,9 +125,13 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         raise UsageError(f"--until-coverage must be in (0, 1], got {until}")
     if getattr(args, "candidates", DEFAULT_CANDIDATES) < 1:
         raise UsageError("--candidates must be at least 1")
+    share = getattr(args, "accept_share", ACCEPT_SHARE)
+    if not 0 < share <= 1:  # also refuses nan
+        raise UsageError(f"--accept-share must be in (0, 1], got {share}")
     return PlanSettings(
         method=getattr(args, "method", "guided"),
         candidates=getattr(args, "candidates", DEFAULT_CANDIDATES),
+        accept_share=share,
         perimeter=not getattr(args, "no_perimeter", False),
         until_coverage=until,
         complete=True if getattr(args, "complete", False) else None,
