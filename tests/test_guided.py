@@ -15,6 +15,7 @@ from chaosmission.decomposition import Rect
 from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
+    COMPLETION_DRAWS,
     Draw,
     GuidedPolicy,
     KeyedOrbits,
@@ -241,3 +242,17 @@ def test_transition_steps_are_greedy(monkeypatch):
     monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
     policy.step(Rect(0, 0, 20, 20), policy.last)
     assert drawn[0].steer is False and drawn[0].pooled == 2
+
+
+def test_the_completion_snaps_pooled_draws_and_steers(monkeypatch):
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
+    policy.begin((50.0, 50.0))
+    drawn = []
+    original = policy._draw
+    monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
+    region = plan_field(SQUARE, PlanSettings(seed=1, n1=5, **OPEN)).decomposition.subregions[0]
+    policy.complete(region, policy.last)
+    assert policy.raster.fraction == 1.0
+    assert all(d.snap and d.steer and d.pooled == COMPLETION_DRAWS and d.margin == 0.0
+               for d in drawn)
