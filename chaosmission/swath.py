@@ -62,7 +62,8 @@ def _row_interval(p: np.ndarray, q: np.ndarray, v: np.ndarray, radius: float
     moving = length > 0
     # Band: points whose projection falls on the segment and whose distance is <= radius.
     # On the line v, u ranges where |cross| <= radius * length and 0 <= dot <= length^2.
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A nearly vertical or horizontal leg overflows a quotient to +-inf: the right limit.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         ux, uy = d[:, 0], d[:, 1]
         dv = v - p[:, 1]
         # |ux * dv - uy * (u - px)| <= radius * length  ->  u in [a, b] when uy != 0
