@@ -17,7 +17,7 @@ import shapely
 
 from chaosmission.coverage import cover
 from chaosmission.decomposition import Rect, SubRegion
-from chaosmission.metrics import legs_reaching, path_length
+from chaosmission.metrics import cumulative_length, legs_reaching, path_length
 from chaosmission.pipeline import Plan, PlanSettings, plan_field
 from chaosmission.projection import LocalField, LocalFrame
 from chaosmission.routing import route
@@ -77,7 +77,7 @@ def lengths_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = 
     region's edge, outside every sub-region), as a multiple of A / w (nan where the path
     never reaches the level)."""
     grid, swath = plan.grid, plan.settings.swath_m
-    ends = np.cumsum(np.hypot(*np.diff(uv, axis=0).T))
+    ends = cumulative_length(uv)[1:]
     ideal = grid.free_area_m2 / swath
     out = []
     for leg in legs_reaching(grid, uv, swath, levels):

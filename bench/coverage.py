@@ -39,6 +39,7 @@ from common import (  # noqa: E402
 )
 
 from chaosmission.coverage import COMPLETION  # noqa: E402
+from chaosmission.metrics import cumulative_length  # noqa: E402
 
 # The paper's and the uniform baseline's paths are cut at this many lawnmower lengths (fewer
 # on fields over LARGE_M2, where a long baseline path costs minutes to measure); a level
@@ -61,7 +62,7 @@ def baseline_n1(case: Case, seed: int) -> tuple[int, float]:
 
 def cut_at(uv: np.ndarray, length: float) -> np.ndarray:
     """The path's waypoints up to the one where its length first exceeds ``length``."""
-    ends = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))])
+    ends = cumulative_length(uv)
     return uv[: int(np.searchsorted(ends, length)) + 1]
 
 

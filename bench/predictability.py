@@ -60,7 +60,6 @@ from chaosmission.guided import (  # noqa: E402
     ACCEPT_SHARE,
     DEFAULT_CANDIDATES,
     GuidedPolicy,
-    geometric_median,
     key_from_seed,
 )
 
@@ -82,8 +81,7 @@ class Record:
         guess = (self.rng.uniform(rect.u0, rect.u1), self.rng.uniform(rect.v0, rect.v1))
         self.observer.append(float(np.hypot(*(np.asarray(predicted) - actual))))
         self.uniform.append(float(np.hypot(*(np.asarray(guess) - actual))))
-        centre = ((rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2)
-        self.centre.append(float(np.hypot(*(np.asarray(centre) - actual))))
+        self.centre.append(float(np.hypot(*(np.asarray(rect.centre) - actual))))
         self.phase.append(phase)
 
     def noisy(self, point) -> np.ndarray:
@@ -156,9 +154,8 @@ class ObservedGuided(GuidedPolicy):
     def _take(self, draw, points, score):
         rng = self.record.rng
         last = tuple(self.record.noisy(self.last))
-        chosen = self.choices(draw, last, rng, SAMPLES, self.guess(draw, last, rng, SAMPLES))
-        predicted = geometric_median(chosen) if len(chosen) else np.array(
-            [(draw.rect.u0 + draw.rect.u1) / 2, (draw.rect.v0 + draw.rect.v1) / 2])
+        predicted = self.guess(draw, last, rng, SAMPLES,
+                               away_from=self.guess(draw, last, rng, SAMPLES))
         actual = super()._take(draw, points, score)
         self.record.add(predicted, np.asarray(actual), draw.rect, self._phase)
         return actual
@@ -189,8 +186,7 @@ def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES, 
         class ObservedUniform(UniformPolicy):
             def _point(self, rect):
                 actual = super()._point(rect)
-                record.add(((rect.u0 + rect.u1) / 2, (rect.v0 + rect.v1) / 2), actual, rect,
-                           "coverage")
+                record.add(rect.centre, actual, rect, "coverage")
                 return actual
 
         path = cover(parts, start, 3000, 1, "cw", rng, ObservedUniform(rng))

@@ -194,8 +194,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
 
 
 def _angles(decomposition: Decomposition) -> np.ndarray:
-    centres = np.array([((r.rect.u0 + r.rect.u1) / 2, (r.rect.v0 + r.rect.v1) / 2)
-                        for r in decomposition.subregions])
+    centres = np.array([r.rect.centre for r in decomposition.subregions])
     areas = np.array([r.rect.area for r in decomposition.subregions])
     centroid = (centres * areas[:, None]).sum(axis=0) / areas.sum()
     return np.arctan2(centres[:, 1] - centroid[1], centres[:, 0] - centroid[0])

@@ -58,6 +58,11 @@ class Rect:
         """Area in square metres."""
         return self.width * self.height
 
+    @property
+    def centre(self) -> tuple[float, float]:
+        """The centre (u, v)."""
+        return (self.u0 + self.u1) / 2, (self.v0 + self.v1) / 2
+
     def contains(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Whether points lie in the closed rectangle (vectorized)."""
         return (u >= self.u0) & (u <= self.u1) & (v >= self.v0) & (v <= self.v1)

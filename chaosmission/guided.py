@@ -308,14 +308,14 @@ class GuidedPolicy:
         return self.raster.gains(start, points) / lengths
 
     def choices(self, draw: Draw, start: Point, rng: np.random.Generator, sets: int,
-                guess: np.ndarray | None = None) -> np.ndarray:
+                away_from: np.ndarray | None = None) -> np.ndarray:
         """Where the choice rule goes from ``start`` with candidate sets drawn from
         ``rng`` instead of the key (uniform on the torus, as the keyed states are to
-        anyone without the key): the greedy choice if ``guess`` is None or the draw does
-        not steer, else the acceptable candidate farthest from ``guess``. Sets whose best
-        fails the draw's bar are not flown, so they are dropped. This is what an observer
-        can simulate."""
-        guess = guess if draw.steer else None
+        anyone without the key): the greedy choice if ``away_from`` is None or the draw
+        does not steer, else the acceptable candidate farthest from ``away_from``. Sets
+        whose best fails the draw's bar are not flown, so they are dropped. This is what
+        an observer can simulate."""
+        away_from = away_from if draw.steer else None
         k = len(self.orbits.states) * draw.pooled
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
@@ -323,21 +323,21 @@ class GuidedPolicy:
             score = self.score(start, points).reshape(sets, k)
             points = points.reshape(sets, k, 2)
             flown = score.max(axis=1) >= draw.bar
-            index = pick(points[flown], score[flown], guess, self.accept_share)
+            index = pick(points[flown], score[flown], away_from, self.accept_share)
             chosen.append(points[flown][np.arange(len(index)), index])
             if sum(map(len, chosen)) >= sets:
                 break
         return np.vstack(chosen)
 
     def guess(self, draw: Draw, start: Point, rng: np.random.Generator,
-              sets: int | None = None) -> np.ndarray:
-        """The observer's likely guess of the next waypoint from ``start``: the geometric
-        median of the greedy choices among ``sets`` candidate sets (default
-        ``GUESS_SETS``; the rectangle's centre if no set passes the bar)."""
-        chosen = self.choices(draw, start, rng, GUESS_SETS if sets is None else sets)
-        if not len(chosen):
-            return np.array([(draw.rect.u0 + draw.rect.u1) / 2, (draw.rect.v0 + draw.rect.v1) / 2])
-        return geometric_median(chosen)
+              sets: int | None = None, away_from: np.ndarray | None = None) -> np.ndarray:
+        """The best single guess of the next waypoint from ``start``: the geometric median
+        of ``choices`` among ``sets`` candidate sets (default ``GUESS_SETS``; the
+        rectangle's centre if no set passes the bar). Without ``away_from`` that is where
+        the greedy choice goes, the planner's estimate of an observer's guess."""
+        chosen = self.choices(draw, start, rng, GUESS_SETS if sets is None else sets,
+                              away_from)
+        return geometric_median(chosen) if len(chosen) else np.array(draw.rect.centre)
 
     def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray) -> Point:
         """Fly the candidate the choice rule picks and re-key the orbit it came from
@@ -354,11 +354,8 @@ class GuidedPolicy:
         """Half a swath inside a side that borders blocked cells, 0 on a side between free
         cells: a lap on that side also sweeps the neighbour's edge strip.
         """
-        g = self.raster.grid
-        r = g.resolution_m
-        i0, i1 = (round((u - g.origin_u) / r) for u in (rect.u0, rect.u1))
-        j0, j1 = (round((v - g.origin_v) / r) for v in (rect.v0, rect.v1))
-        free = np.pad(g.free, 1)  # outside the grid counts as blocked
+        i0, i1, j0, j1 = self._span(rect)
+        free = np.pad(self.raster.grid.free, 1)  # outside the grid counts as blocked
         sides = (free[j0 + 1:j1 + 1, i0], free[j0, i0 + 1:i1 + 1],
                  free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
         return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
@@ -404,11 +401,16 @@ class GuidedPolicy:
         uncovered, reach = self._cells(rect), self._reach(rect)
         return bool(uncovered[reach].sum() < self.revisit_share * max(reach.sum(), 1))
 
-    def _cells(self, rect: Rect) -> np.ndarray:
-        """The uncovered-cell mask of a sub-region's rectangle (a live view)."""
+    def _span(self, rect: Rect) -> tuple[int, int, int, int]:
+        """The cell columns [i0, i1) and rows [j0, j1) of a sub-region's rectangle."""
         g = self.raster.grid
         i0, i1 = (round((u - g.origin_u) / g.resolution_m) for u in (rect.u0, rect.u1))
         j0, j1 = (round((v - g.origin_v) / g.resolution_m) for v in (rect.v0, rect.v1))
+        return i0, i1, j0, j1
+
+    def _cells(self, rect: Rect) -> np.ndarray:
+        """The uncovered-cell mask of a sub-region's rectangle (a live view)."""
+        i0, i1, j0, j1 = self._span(rect)
         return self.raster.uncovered[j0:j1, i0:i1]
 
     def _reach(self, rect: Rect) -> np.ndarray:

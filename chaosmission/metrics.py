@@ -62,29 +62,50 @@ def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     return first_cover_leg(grid, uv, swath_m) >= 0
 
 
-def visit_counts(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
-    """Legs passing through each swath-sized cell whose centre is free (1-D array)."""
-    size = swath_m
-    samples, leg = sample_polyline(uv, size / 4.0)
+def swath_cells_shape(grid: Grid, size: float) -> tuple[int, int]:
+    """(rows, columns) of the coarse grid of ``size``-metre cells over ``grid``."""
     rows, cols = grid.shape
-    ncols = max(1, math.ceil(cols * grid.resolution_m / size))
-    nrows = max(1, math.ceil(rows * grid.resolution_m / size))
+    return (max(1, math.ceil(rows * grid.resolution_m / size)),
+            max(1, math.ceil(cols * grid.resolution_m / size)))
+
+
+def legs_per_swath_cell(grid: Grid, uv: np.ndarray, size: float) -> np.ndarray:
+    """(rows, columns) count of the legs of ``uv`` passing through each ``size``-metre
+    cell (a leg counts once per cell, however long it stays there)."""
+    nrows, ncols = swath_cells_shape(grid, size)
+    samples, leg = sample_polyline(uv, size / 4.0)
     ci = np.clip(((samples[:, 0] - grid.origin_u) // size).astype(np.int64), 0, ncols - 1)
     cj = np.clip(((samples[:, 1] - grid.origin_v) // size).astype(np.int64), 0, nrows - 1)
-    cell = cj * ncols + ci
-    pairs = np.unique(np.column_stack([leg, cell]), axis=0)
-    counts = np.bincount(pairs[:, 1], minlength=nrows * ncols)
+    pairs = np.unique(np.column_stack([leg, cj * ncols + ci]), axis=0)
+    return np.bincount(pairs[:, 1], minlength=nrows * ncols).reshape(nrows, ncols)
+
+
+def free_swath_cells(grid: Grid, size: float) -> np.ndarray:
+    """(rows, columns) mask of the ``size``-metre cells whose centre lies on a free cell."""
+    nrows, ncols = swath_cells_shape(grid, size)
+    rows, cols = grid.shape
     cu = grid.origin_u + (np.arange(ncols) + 0.5) * size
     cv = grid.origin_v + (np.arange(nrows) + 0.5) * size
     fi = np.clip(((cu - grid.origin_u) // grid.resolution_m).astype(np.int64), 0, cols - 1)
     fj = np.clip(((cv - grid.origin_v) // grid.resolution_m).astype(np.int64), 0, rows - 1)
-    free_centre = grid.free[np.ix_(fj, fi)].ravel()
-    return counts[free_centre]
+    return grid.free[np.ix_(fj, fi)]
+
+
+def visit_counts(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
+    """Legs passing through each swath-sized cell whose centre is free (1-D array)."""
+    return legs_per_swath_cell(grid, uv, swath_m)[free_swath_cells(grid, swath_m)]
 
 
 def path_length(uv: np.ndarray) -> float:
-    """Length of the polyline in metres."""
-    return float(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T).sum()) if len(uv) > 1 else 0.0
+    """Length of the polyline in metres (points as an array or a list of pairs)."""
+    return float(cumulative_length(uv)[-1])
+
+
+def cumulative_length(uv: np.ndarray) -> np.ndarray:
+    """Length along the polyline at each of its points, from 0 at the first (a single 0
+    for a single point or none)."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))])
 
 
 def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) -> Metrics:
@@ -152,7 +173,7 @@ def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
                         levels: tuple[float, ...]) -> list[float]:
     """Path length at which the covered share of free cells first reaches each level (nan
     where it never does)."""
-    ends = np.cumsum(np.hypot(*np.diff(np.asarray(uv, float), axis=0).T))
+    ends = cumulative_length(uv)[1:]
     return [math.nan if leg is None else float(ends[leg])
             for leg in legs_reaching(grid, uv, swath_m, levels)]
 
@@ -190,8 +211,7 @@ def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, speed_m_s: float,
     first = first_cover_leg(grid, uv, swath_m) if first is None else first
     gap_labels, count = label(grid.free & (first < 0))
     largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
-    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))]) if len(
-        uv) > 1 else np.zeros(1)
+    cum = cumulative_length(uv)
     mean, worst, revisited = _revisits(grid, uv, swath_m, cum / speed_m_s / 60.0)
     first = first[grid.free]
     reached = np.where(first >= 0, cum[np.minimum(np.maximum(first, 0) + 1, len(cum) - 1)],

@@ -34,7 +34,11 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E4
 from chaosmission.atomic import atomic_write_with  # noqa: E402
 from chaosmission.coverage import TRANSITION  # noqa: E402
 from chaosmission.decomposition import Rect  # noqa: E402
-from chaosmission.metrics import sample_polyline  # noqa: E402
+from chaosmission.metrics import (  # noqa: E402
+    free_swath_cells,
+    legs_per_swath_cell,
+    swath_cells_shape,
+)
 from chaosmission.outputs import safety_zones  # noqa: E402
 from chaosmission.pipeline import Plan  # noqa: E402
 from chaosmission.sorties import Patrol, Sortie  # noqa: E402
@@ -193,26 +197,16 @@ def visit_grid(plan: Plan, patrol: Patrol) -> tuple[np.ma.MaskedArray, np.ndarra
     cells' corners in local metres (the grid frame is rotated, so the cells are too).
     """
     grid, size = plan.grid, plan.settings.swath_m
-    rows, cols = grid.shape
-    ncols = max(1, math.ceil(cols * grid.resolution_m / size))
-    nrows = max(1, math.ceil(rows * grid.resolution_m / size))
-    counts = np.zeros(nrows * ncols, dtype=np.int64)
+    nrows, ncols = swath_cells_shape(grid, size)
+    counts = np.zeros((nrows, ncols), dtype=np.int64)
     for sortie in patrol.sorties:
-        samples, leg = sample_polyline(sortie.uv, size / 4.0)
-        ci = np.clip(((samples[:, 0] - grid.origin_u) // size).astype(np.int64), 0, ncols - 1)
-        cj = np.clip(((samples[:, 1] - grid.origin_v) // size).astype(np.int64), 0, nrows - 1)
-        cells = np.unique(np.column_stack([leg, cj * ncols + ci]), axis=0)[:, 1]
-        counts += np.bincount(cells, minlength=nrows * ncols)
-    centre_u = grid.origin_u + (np.arange(ncols) + 0.5) * size
-    centre_v = grid.origin_v + (np.arange(nrows) + 0.5) * size
-    fi = np.clip(((centre_u - grid.origin_u) // grid.resolution_m).astype(np.int64), 0, cols - 1)
-    fj = np.clip(((centre_v - grid.origin_v) // grid.resolution_m).astype(np.int64), 0, rows - 1)
-    free = grid.free[np.ix_(fj, fi)]
+        counts += legs_per_swath_cell(grid, sortie.uv, size)
+    free = free_swath_cells(grid, size)
     edge_u = grid.origin_u + np.arange(ncols + 1) * size
     edge_v = grid.origin_v + np.arange(nrows + 1) * size
     mesh_u, mesh_v = np.meshgrid(edge_u, edge_v)
     corners_x, corners_y = grid.to_local(mesh_u, mesh_v)
-    return np.ma.masked_array(counts.reshape(nrows, ncols), mask=~free), corners_x, corners_y
+    return np.ma.masked_array(counts, mask=~free), corners_x, corners_y
 
 
 def add_scale_bar(ax) -> None:

@@ -161,8 +161,7 @@ def route(decomposition: Decomposition, start_uv: Point, end_uv: Point) -> list[
 def _centre_distance_graph(decomposition: Decomposition) -> csr_matrix:
     """The sub-region graph weighted by the distance between neighbouring centres."""
     n = len(decomposition.subregions)
-    centres = np.array([((r.rect.u0 + r.rect.u1) / 2, (r.rect.v0 + r.rect.v1) / 2)
-                        for r in decomposition.subregions]).reshape(-1, 2)
+    centres = np.array([r.rect.centre for r in decomposition.subregions]).reshape(-1, 2)
     pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
     # A zero weight would read as "no edge" in a sparse matrix; regions are >= 1 cell apart.
     weights = np.maximum(np.hypot(*(centres[pairs[:, 0]] - centres[pairs[:, 1]]).T), 1e-9)

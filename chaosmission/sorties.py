@@ -29,7 +29,7 @@ import numpy as np
 
 from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.grid import Grid
-from chaosmission.metrics import covered_cells, sample_polyline
+from chaosmission.metrics import covered_cells, cumulative_length, path_length, sample_polyline
 from chaosmission.mission import MissionSettings, count_items
 from chaosmission.pipeline import Plan
 from chaosmission.routing import Point, Router
@@ -163,7 +163,7 @@ class _Splitter:
         self.router = Router(plan.decomposition)
         uv = plan.path.uv
         self.uv = uv
-        self.cumulative = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))])
+        self.cumulative = cumulative_length(uv)
         if plan.local.home is not None:
             hu, hv = plan.grid.to_grid_frame(*plan.local.home)
             self.home: Point = (float(hu), float(hv))
@@ -218,7 +218,7 @@ class _Splitter:
     def _longest_run(self, start: int, budget_left: float, first: bool) -> int | None:
         """The last path index of the longest run from ``start`` that fits; None: budget."""
         out = self._leg_out(start)
-        out_m = _length([self.home, *out, tuple(self.uv[start])])
+        out_m = path_length([self.home, *out, tuple(self.uv[start])])
         limit_m = self._length_limit(budget_left)
         ends = np.arange(start, len(self.uv))
         run_m = self.cumulative[ends] - self.cumulative[start]
@@ -264,7 +264,7 @@ class _Splitter:
     def _sortie_length(self, out_m: float, start: int, last: int) -> float:
         run_m = self.cumulative[last] - self.cumulative[start]
         point = tuple(self.uv[last])
-        return out_m + run_m + _length([point, *self.leg_home(last)])
+        return out_m + run_m + path_length([point, *self.leg_home(last)])
 
     def _waypoint_count(self, polyline_points: int | np.ndarray) -> np.ndarray:
         """Waypoint items of a polyline: take-off is at its first point (home), and land or
@@ -295,7 +295,7 @@ class _Splitter:
         if len(inner) == 0:
             inner = lonlat[-1:]
         waypoints = tuple((float(lat), float(lon)) for lon, lat in inner)
-        length = _length(polyline)
+        length = path_length(polyline)
         added, after = self._cover(uv)
         return Sortie(index, uv, xy, lonlat, slice(len(head), len(head) + len(run)), start,
                       last, waypoints, count_items(len(waypoints), self.settings), length,
@@ -307,7 +307,7 @@ class _Splitter:
         climb to the return altitude still fits the battery (the run was chosen to fit with
         the longer safe leg and a landing at the mission altitude).
         """
-        length = _length([*head, *run, self.home])
+        length = path_length([*head, *run, self.home])
         return (flight_time_s(length, self.settings, "rtl") <= self.max_time_s
                 and self._straight_home_safe(run[-1]))
 
@@ -360,8 +360,3 @@ def _window(grid: Grid, uv: np.ndarray, swath_m: float) -> tuple[slice, slice, G
 
 def _same(a: Point, b: Point) -> bool:
     return a[0] == b[0] and a[1] == b[1]
-
-
-def _length(points) -> float:
-    pts = np.asarray(points, float).reshape(-1, 2)
-    return float(np.hypot(*np.diff(pts, axis=0).T).sum()) if len(pts) > 1 else 0.0

@@ -39,8 +39,7 @@ def test_each_change_of_sub_region_costs_at_most_two_points():
     for _ in range(20):
         a, b = rng.choice(len(regions), 2, replace=False)
         ra, rb = regions[a].rect, regions[b].rect
-        start = ((ra.u0 + ra.u1) / 2, (ra.v0 + ra.v1) / 2)
-        end = ((rb.u0 + rb.u1) / 2, (rb.v0 + rb.v1) / 2)
+        start, end = ra.centre, rb.centre
         chain = router.chain(int(a), int(b))
         raw = router.rectangle_leg(start, end, int(a), int(b))
         assert len(raw) <= 2 * (len(chain) - 1) + 1
