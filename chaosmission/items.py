@@ -7,6 +7,7 @@ come from pymavlink's generated constants (``mavutil.mavlink.MAV_CMD_NAV_WAYPOIN
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from pymavlink import mavutil
@@ -46,6 +47,20 @@ class MissionItem:
 def degrees_to_e7(deg: float) -> int:
     """Degrees to the MAVLink integer encoding (degrees x 1e7), rounded to nearest."""
     return int(round(deg * 1e7))
+
+
+INT32_MAX = 2**31 - 1
+
+
+def position_int(value: float, frame: int) -> int:
+    """A file's x/y value as MISSION_ITEM_INT's integer: degrees x 1e7, but the raw value
+    (rounded) in MAV_FRAME_MISSION. ValueError names what is wrong with ``value``."""
+    if not math.isfinite(value):
+        raise ValueError(f"{value} is not a finite number")
+    scaled = round(value) if frame == MAV.MAV_FRAME_MISSION else degrees_to_e7(value)
+    if abs(scaled) > INT32_MAX:
+        raise ValueError(f"{value} does not fit MISSION_ITEM_INT")
+    return int(scaled)
 
 
 @dataclass(frozen=True)

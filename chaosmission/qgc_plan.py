@@ -38,7 +38,7 @@ from typing import Any
 from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import FieldError, PlanningError
 from chaosmission.fence import FenceShape, fence_shapes, rally_items, shape_items
-from chaosmission.items import MAV, MissionBundle, MissionItem, degrees_to_e7
+from chaosmission.items import MAV, MissionBundle, MissionItem, position_int
 from chaosmission.mission import POSITIONAL_COMMANDS, ardupilot_home_item, is_ardupilot_home
 
 PLAN_FILE_VERSION = 1
@@ -61,8 +61,6 @@ ALTITUDE_MODE_BY_FRAME = {
     MAV.MAV_FRAME_GLOBAL: 2,
     MAV.MAV_FRAME_GLOBAL_TERRAIN_ALT: 4,
 }
-
-INT32_MAX = 2**31 - 1
 
 
 def write_plan(
@@ -331,15 +329,13 @@ def _simple_item(obj: dict[str, Any], where: str) -> MissionItem:
 
 
 def _position_int(value: float | None, frame: int, where: str) -> int:
-    """MISSION_ITEM_INT x/y: degrees x 1e7, but the raw value in MAV_FRAME_MISSION."""
+    """MISSION_ITEM_INT x/y of a .plan param (None, QGC's null, is 0)."""
     if value is None:
         return 0
-    if not math.isfinite(value):
-        raise FieldError(f"{where}: {value} is not a finite number")
-    scaled = int(value) if frame == MAV.MAV_FRAME_MISSION else degrees_to_e7(value)
-    if abs(scaled) > INT32_MAX:
-        raise FieldError(f"{where}: {value} does not fit MISSION_ITEM_INT")
-    return scaled
+    try:
+        return position_int(value, frame)
+    except ValueError as exc:
+        raise FieldError(f"{where}: {exc}") from None
 
 
 def _fence_shapes_json(geofence: dict[str, Any], where: str) -> list[FenceShape]:

@@ -29,7 +29,7 @@ import numpy as np
 
 from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import FieldError
-from chaosmission.items import MAV, MissionBundle, MissionItem, degrees_to_e7
+from chaosmission.items import MAV, MissionBundle, MissionItem, position_int
 from chaosmission.mission import (
     FIRMWARES,
     POSITIONAL_COMMANDS,
@@ -39,7 +39,6 @@ from chaosmission.mission import (
 
 HEADER = "QGC WPL 110"
 COLUMNS = 12
-INT32_MAX = 2**31 - 1
 
 PARAMS_USED: dict[int, frozenset[int]] = {
     MAV.MAV_CMD_NAV_WAYPOINT: frozenset({1, 2, 3, 4}),
@@ -185,10 +184,8 @@ def _float(text: str, where: str, name: str) -> float:
 
 
 def _position_int(value: float, frame: int, where: str, name: str) -> int:
-    """LAT/LON as the MISSION_ITEM_INT integer (raw value in MAV_FRAME_MISSION)."""
-    if not math.isfinite(value):
-        raise FieldError(f"{where}: {name} {value} is not a finite number")
-    scaled = round(value) if frame == MAV.MAV_FRAME_MISSION else degrees_to_e7(value)
-    if abs(scaled) > INT32_MAX:
-        raise FieldError(f"{where}: {name} {value} does not fit MISSION_ITEM_INT")
-    return int(scaled)
+    """LAT/LON as the MISSION_ITEM_INT integer."""
+    try:
+        return position_int(value, frame)
+    except ValueError as exc:
+        raise FieldError(f"{where}: {name} {exc}") from None
