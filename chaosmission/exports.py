@@ -33,13 +33,12 @@ import shapely
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.fence import fence_item_count, fence_items, fit_fence, rally_items
 from chaosmission.field import Field, load_field
 from chaosmission.items import MissionBundle
 from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
-from chaosmission.outputs import report
+from chaosmission.outputs import finite_or_none, report, write_json
 from chaosmission.pipeline import Plan, PlanSettings
 from chaosmission.projection import LocalFrame, frame_centred_on
 from chaosmission.qgc_plan import write_plan
@@ -374,7 +373,7 @@ class Exporter:
         content = json.loads(path.read_text(encoding="utf-8")) if path.exists() else report(plan)
         content.update(self.report_sections(plan))
         content["timings_s"] = {**content.get("timings_s", {}), **self.timings_s}
-        atomic_write_text(path, json.dumps(content, indent=2, allow_nan=False) + "\n")
+        write_json(path, content)
 
     def report_sections(self, plan: Plan) -> dict:
         """What the exports add to report.json."""
@@ -436,8 +435,8 @@ def sortie_report(sortie: Sortie, free_area_m2: float) -> dict:
         "coverage_added": sortie.coverage_added,
         "coverage_added_m2": round(sortie.coverage_added * free_area_m2, 1),
         "coverage_after": sortie.coverage_after,
-        "min_fence_clearance_m": _finite(sortie.gate.min_fence_clearance_m),
-        "min_nofly_clearance_m": _finite(sortie.gate.min_nofly_clearance_m),
+        "min_fence_clearance_m": finite_or_none(sortie.gate.min_fence_clearance_m),
+        "min_nofly_clearance_m": finite_or_none(sortie.gate.min_nofly_clearance_m),
     }
 
 
@@ -470,7 +469,3 @@ def fence_fit_report(fit: FieldFit | None) -> dict | None:
             "nofly_zones_before": fit.nofly_zones_before,
             "nofly_zones_after": fit.nofly_zones_after,
             "free_area_lost_m2": round(fit.free_area_lost_m2, 2)}
-
-
-def _finite(value: float) -> float | None:
-    return value if np.isfinite(value) else None

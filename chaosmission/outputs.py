@@ -20,7 +20,7 @@ import numpy as np
 import shapely
 from shapely.geometry import mapping
 
-from chaosmission.atomic import current_umask
+from chaosmission.atomic import atomic_write_text, current_umask
 from chaosmission.decomposition import Rect
 from chaosmission.errors import ChaosmissionError
 from chaosmission.pipeline import Plan
@@ -113,13 +113,14 @@ def report(plan: Plan) -> dict:
         },
         "violations": 0,
         "gate": {"legs": plan.gate.legs,
-                 "min_fence_clearance_m": _finite(plan.gate.min_fence_clearance_m),
-                 "min_nofly_clearance_m": _finite(plan.gate.min_nofly_clearance_m)},
+                 "min_fence_clearance_m": finite_or_none(plan.gate.min_fence_clearance_m),
+                 "min_nofly_clearance_m": finite_or_none(plan.gate.min_nofly_clearance_m)},
         "timings_s": plan.timings_s,
     }
 
 
-def _finite(value: float) -> float | None:
+def finite_or_none(value: float) -> float | None:
+    """A figure for JSON: None where it is not finite (JSON has no NaN or infinity)."""
     return value if math.isfinite(value) else None
 
 
@@ -146,8 +147,8 @@ def _polygon_feature(polygon: shapely.Polygon, properties: dict) -> dict:
 
 
 def write_json(path: Path, content: dict) -> None:
-    """JSON with NaN refused (it is not JSON), UTF-8, trailing newline."""
-    path.write_text(json.dumps(content, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    """JSON with NaN refused (it is not JSON), UTF-8, trailing newline, written atomically."""
+    atomic_write_text(path, json.dumps(content, indent=2, allow_nan=False) + "\n")
 
 
 def write_core(plan: Plan, folder: Path) -> None:
