@@ -34,7 +34,14 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from chaosmission.errors import PlanningError, SafetyViolation
-from chaosmission.fence import fence_item_count, fence_items, fit_fence, rally_items
+from chaosmission.fence import (
+    fence_item_count,
+    fence_items,
+    fit_fence,
+    free_area,
+    local_area,
+    rally_items,
+)
 from chaosmission.field import Field, load_field
 from chaosmission.items import MissionBundle
 from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
@@ -183,11 +190,13 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
             continue
         # Holes are among the zones (separate_zones), so the fence keeps only its outline.
         candidate = replace(field, geofence=Polygon(field.geofence.exterior), nofly=tuple(merged))
-        fitted = fit_fence(candidate, limit).field
-        lost = max(free_m2 - _free_area_m2(fitted, frame), 0.0)
-        if margins.pieces_of(fitted) > margins.allowed or (best and lost >= best.free_area_lost_m2):
+        fitted = fit_fence(candidate, limit)
+        lost = max(free_m2 - _free_area_m2(fitted.field, frame), 0.0)
+        if margins.pieces_of(fitted.field) > margins.allowed or (
+                best and lost >= best.free_area_lost_m2):
             continue
-        best = FieldFit(fitted, before, fence_item_count(fitted), len(zones), len(merged), lost)
+        best = FieldFit(fitted.field, before, fitted.vertices_after, len(zones), len(merged),
+                        lost)
     if best is None:
         raise ExportError(f"{field.source}: the fence ({before} items, {len(zones)} separate "
                           f"no-fly zones) cannot be fitted into {limit} items without covering "
@@ -243,11 +252,11 @@ def merge_sequence(field: Field, zones: list[Polygon], frame: LocalFrame,
 
 def _merge_candidates(zones: list[Polygon], frame: LocalFrame):
     """(area added in m2, a, b, convex hull) for every pair of zones."""
-    areas = [_local_area(z, frame) for z in zones]
+    areas = [local_area(z, frame) for z in zones]
     for a in range(len(zones)):
         for b in range(a + 1, len(zones)):
             hull = shapely.union_all([zones[a], zones[b]]).convex_hull
-            yield _local_area(hull, frame) - areas[a] - areas[b], a, b, hull
+            yield local_area(hull, frame) - areas[a] - areas[b], a, b, hull
 
 
 def _with_hull(zones: list[Polygon], a: int, b: int, hull: Polygon) -> list[Polygon]:
@@ -283,15 +292,9 @@ class _Margins:
         return self.pieces(list(field.nofly), self._shrunk(field.geofence))
 
 
-def _local_area(geometry: BaseGeometry, frame: LocalFrame) -> float:
-    return float(frame.geometry_to_local(geometry).area)
-
-
 def _free_area_m2(field: Field, frame: LocalFrame) -> float:
     """Fence minus every no-fly zone, in square metres."""
-    blocked = shapely.union_all(list(field.nofly)) if field.nofly else None
-    free = field.geofence.difference(blocked) if blocked is not None else field.geofence
-    return _local_area(free, frame)
+    return local_area(free_area(field.geofence, field.nofly), frame)
 
 
 def export_writers(args: argparse.Namespace, fence_fit: FieldFit | None = None) -> list[Writer]:

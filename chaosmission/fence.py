@@ -284,7 +284,7 @@ def fit_fence(field: Field, max_items: int = 64) -> FenceFit:
     before = fence_item_count(field)
     if before <= max_items:
         return FenceFit(field, before, before, 0.0)
-    free0 = _free_area(field.geofence, field.nofly)
+    free0 = free_area(field.geofence, field.nofly)
     home = Point(field.home) if field.home is not None else None
     keep_free = home if home is not None and free0.contains(home) else None
     rings = [_Ring(_ccw_coords(field.geofence.exterior), True, keep_free=keep_free)]
@@ -302,8 +302,8 @@ def fit_fence(field: Field, max_items: int = 64) -> FenceFit:
         home_alt_amsl_m=field.home_alt_amsl_m,
     )
     frame = frame_centred_on(field.geofence)
-    lost = _local_area(free0, frame) - _local_area(
-        _free_area(fitted.geofence, fitted.nofly), frame
+    lost = local_area(free0, frame) - local_area(
+        free_area(fitted.geofence, fitted.nofly), frame
     )
     return FenceFit(fitted, before, fence_item_count(fitted), max(lost, 0.0))
 
@@ -317,12 +317,12 @@ def _check_valid(field: Field) -> None:
             raise FieldError(f"{field.source}: {where} is not a valid simple polygon")
 
 
-def _free_area(geofence: Polygon, nofly: Sequence[Polygon]) -> BaseGeometry:
+def free_area(geofence: Polygon, nofly: Sequence[Polygon]) -> BaseGeometry:
     """The flyable region: fence minus every no-fly zone (lon/lat)."""
     return geofence.difference(unary_union(list(nofly))) if nofly else geofence
 
 
-def _local_area(geom: BaseGeometry, frame: LocalFrame) -> float:
+def local_area(geom: BaseGeometry, frame: LocalFrame) -> float:
     """Area in m² of a lon/lat geometry, measured in ``frame``."""
     return float(frame.geometry_to_local(geom).area)
 
