@@ -18,13 +18,10 @@ from shapely.geometry.base import BaseGeometry
 from chaosmission.items import MissionItem
 from chaosmission.projection import LocalFrame
 from sitl_mock.link import MAV
-from sitl_mock.missions import FENCE_POLYGON_COMMANDS
+from sitl_mock.missions import FENCE_CIRCLE_COMMANDS, FENCE_POLYGON_COMMANDS
 
 INCLUSION_COMMANDS = frozenset(
     {MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION}
-)
-CIRCLE_COMMANDS = frozenset(
-    {MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, MAV.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION}
 )
 
 
@@ -98,7 +95,7 @@ def _shapes(items: list[MissionItem], frame: LocalFrame) -> list[tuple[int, Base
             shapes.append((item.command, shapely.make_valid(Polygon(ring))))
             index += max(count, 1)
             continue
-        if item.command in CIRCLE_COMMANDS:
+        if item.command in FENCE_CIRCLE_COMMANDS:
             shapes.append((item.command, Point(_local_xy(item, frame)).buffer(item.param1, 64)))
         index += 1
     return shapes
