@@ -8,7 +8,8 @@ come from pymavlink's generated constants (``mavutil.mavlink.MAV_CMD_NAV_WAYPOIN
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 
 from pymavlink import mavutil
 
@@ -50,6 +51,11 @@ def degrees_to_e7(deg: float) -> int:
 
 
 INT32_MAX = 2**31 - 1
+
+
+def numbered(items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
+    """Renumber from 0 with ``current`` on the first item only, as uploaded and stored."""
+    return tuple(replace(item, seq=seq, current=int(seq == 0)) for seq, item in enumerate(items))
 
 
 def position_int(value: float, frame: int) -> int:

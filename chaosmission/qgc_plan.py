@@ -31,14 +31,13 @@ import json
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import FieldError, PlanningError
 from chaosmission.fence import FenceShape, fence_shapes, rally_items, shape_items
-from chaosmission.items import MAV, MissionBundle, MissionItem, position_int
+from chaosmission.items import MAV, MissionBundle, MissionItem, numbered, position_int
 from chaosmission.mission import POSITIONAL_COMMANDS, ardupilot_home_item, is_ardupilot_home
 
 PLAN_FILE_VERSION = 1
@@ -195,9 +194,9 @@ def read_plan(path: str | os.PathLike[str]) -> MissionBundle:
                                            where))
     rally = _rally_items_json(_section(root, "rallyPoints", RALLY_VERSION, where), where)
     return MissionBundle(
-        mission=_numbered(items),
+        mission=numbered(items),
         fence=fence,
-        rally=_numbered(rally),
+        rally=numbered(rally),
         firmware=firmware,
         home=home,
     )
@@ -406,14 +405,6 @@ def _check_latlon(lat: float, lon: float, where: str) -> None:
     """Latitude within +-90 and longitude within +-180 degrees."""
     if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
         raise FieldError(f"{where}: ({lat}, {lon}) is not a valid latitude/longitude")
-
-
-def _numbered(items: Sequence[MissionItem]) -> tuple[MissionItem, ...]:
-    """Renumber from 0 with ``current`` on the first item only."""
-    return tuple(
-        replace(item, seq=seq, current=1 if seq == 0 else 0)
-        for seq, item in enumerate(items)
-    )
 
 
 def _is_number(value: Any) -> bool:

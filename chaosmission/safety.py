@@ -31,7 +31,7 @@ from chaosmission.errors import SafetyViolation
 from chaosmission.fence import fence_polygons
 from chaosmission.items import MAV, MissionBundle
 from chaosmission.mission import POSITIONAL_COMMANDS, is_ardupilot_home, mission_positions
-from chaosmission.projection import LocalField, frame_centred_on
+from chaosmission.projection import LocalField, project_field
 
 TOLERANCE_M = 1e-6
 
@@ -151,14 +151,12 @@ def check_bundle(bundle: MissionBundle) -> GateResult:
     if not isinstance(fence, Polygon):
         raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
     _refuse_unfollowable(bundle)
-    frame = frame_centred_on(fence)
-    local = LocalField(frame, frame.geometry_to_local(fence),
-                       tuple(frame.geometry_to_local(z) for z in exclusion), None)
+    local = project_field(fence, tuple(exclusion), None)
 
     def check(stops: list[tuple[str, float, float]]) -> GateResult:
         lat = np.array([s[1] for s in stops])
         lon = np.array([s[2] for s in stops])
-        xy = np.column_stack(frame.to_local(lon, lat))
+        xy = np.column_stack(local.frame.to_local(lon, lat))
         return check_path(xy, local, 0.0, 0.0, tolerance_m=BUNDLE_TOLERANCE_M,
                           describe=lambda i: f"({stops[i][0]} -> "
                                              f"{stops[min(i + 1, len(stops) - 1)][0]})")

@@ -22,14 +22,13 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from chaosmission.atomic import atomic_write_text
 from chaosmission.errors import FieldError
-from chaosmission.items import MAV, MissionBundle, MissionItem, position_int
+from chaosmission.items import MAV, MissionBundle, MissionItem, numbered, position_int
 from chaosmission.mission import (
     FIRMWARES,
     POSITIONAL_COMMANDS,
@@ -123,10 +122,7 @@ def read_waypoints(path: str | os.PathLike[str], firmware: str) -> tuple[Mission
         items.append(_parse_line(line, f"{path}: line {line_number}", expected_index=len(items)))
     if firmware == "px4" and items:
         items = items[1:]
-    return tuple(
-        replace(item, seq=seq, current=1 if seq == 0 else 0)
-        for seq, item in enumerate(items)
-    )
+    return numbered(items)
 
 
 def _read_lines(path: str | os.PathLike[str]) -> list[str]:
