@@ -39,7 +39,7 @@ from common import (  # noqa: E402
 )
 
 from chaosmission.coverage import COMPLETION  # noqa: E402
-from chaosmission.metrics import cumulative_length  # noqa: E402
+from chaosmission.metrics import cumulative_length, leg_lengths  # noqa: E402
 
 # The paper's and the uniform baseline's paths are cut at this many lawnmower lengths (fewer
 # on fields over LARGE_M2, where a long baseline path costs minutes to measure); a level
@@ -82,7 +82,7 @@ def measure_case(case: Case, seeds: int) -> list[dict]:
                                                           routed=False))
         guided = plan(case, seed=seed, until_coverage=0.995)
         results["guided"].append(lengths_to_levels(guided, guided.path.uv))
-        legs = np.hypot(*np.diff(guided.path.uv, axis=0).T)
+        legs = leg_lengths(guided.path.uv)
         completion.append(float(legs[guided.path.kind[1:] == COMPLETION].sum() / legs.sum()))
     rows = [{"case": case.name, "method": "koopman", "seeds": 0,
              **{f"L{round(lv * 100)}": koopman(lv) for lv in LEVELS}, "completion_share": ""}]

@@ -43,7 +43,7 @@ from chaosmission.fence import (
     rally_items,
 )
 from chaosmission.field import Field, load_field
-from chaosmission.items import MissionBundle
+from chaosmission.items import MissionBundle, MissionItem
 from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
 from chaosmission.outputs import finite_or_none, report, write_json
 from chaosmission.pipeline import Plan, PlanSettings
@@ -308,6 +308,16 @@ def export_writers(args: argparse.Namespace, fence_fit: FieldFit | None = None) 
     return writers
 
 
+@dataclass(frozen=True)
+class FenceAndRally:
+    """What every sortie of a plan sends besides its mission: home (lat, lon, alt AMSL m),
+    the geofence items and the rally items."""
+
+    home: tuple[float, float, float]
+    fence: tuple[MissionItem, ...]
+    rally: tuple[MissionItem, ...]
+
+
 class Exporter:
     """Splits a plan into sorties once and writes each export from that one patrol."""
 
@@ -317,6 +327,7 @@ class Exporter:
         self.formats = formats
         self.timings_s: dict[str, float] = {}
         self._patrol: tuple[Plan, Patrol] | None = None
+        self._fence_and_rally: tuple[Plan, FenceAndRally] | None = None
 
     def patrol(self, plan: Plan) -> Patrol:
         """The plan's sorties, computed on first use (and gated, leg by leg)."""
@@ -326,16 +337,23 @@ class Exporter:
             self.timings_s["sorties"] = time.perf_counter() - start
         return self._patrol[1]
 
+    def fence_and_rally(self, plan: Plan) -> FenceAndRally:
+        """Home, fence and rally items: the same for every sortie, so built once."""
+        if self._fence_and_rally is None or self._fence_and_rally[0] is not plan:
+            home = home_position(plan, self.patrol(plan))
+            fence = fence_items(*fence_polygons_lonlat(plan))
+            rally = rally_items([(home[0], home[1], self.settings.altitude_m)])
+            self._fence_and_rally = (plan, FenceAndRally(home, fence, rally))
+        return self._fence_and_rally[1]
+
     def bundle(self, plan: Plan, sortie: Sortie) -> MissionBundle:
         """Mission, fence and rally items of one sortie."""
-        home = home_position(plan, self.patrol(plan))
+        shared = self.fence_and_rally(plan)
         settings = MissionSettings(self.settings.altitude_m, self.settings.speed_m_s,
                                    sortie.end_used, self.settings.firmware)
-        mission = build_mission(sortie.waypoints, home, settings)
-        geofence, nofly = fence_polygons_lonlat(plan)
-        rally = rally_items([(home[0], home[1], self.settings.altitude_m)])
-        return MissionBundle(mission, fence_items(geofence, nofly), rally,
-                             self.settings.firmware, home)
+        mission = build_mission(sortie.waypoints, shared.home, settings)
+        return MissionBundle(mission, shared.fence, shared.rally, self.settings.firmware,
+                             shared.home)
 
     def write_sorties(self, plan: Plan, folder: Path) -> None:
         """sortie-NN.plan / .waypoints / .geojson for every sortie, as the formats ask."""
@@ -389,8 +407,8 @@ class Exporter:
                 "total": patrol.total_items,
                 "max_per_sortie": max((s.items for s in patrol.sorties), default=0),
                 "limit_per_sortie": self.limits.max_items,
-                "fence": len(fence_items(*fence_polygons_lonlat(plan))),
-                "rally": 1,
+                "fence": len(self.fence_and_rally(plan).fence),
+                "rally": len(self.fence_and_rally(plan).rally),
             },
             "mission": {"altitude_m": self.settings.altitude_m,
                         "speed_m_s": self.settings.speed_m_s, "end": self.settings.end,

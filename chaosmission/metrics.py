@@ -96,16 +96,20 @@ def visit_counts(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     return legs_per_swath_cell(grid, uv, swath_m)[free_swath_cells(grid, swath_m)]
 
 
+def leg_lengths(uv: np.ndarray) -> np.ndarray:
+    """Length of each leg of the polyline (points as an array or a list of pairs)."""
+    return np.hypot(*np.diff(np.asarray(uv, float).reshape(-1, 2), axis=0).T)
+
+
 def path_length(uv: np.ndarray) -> float:
     """Length of the polyline in metres (points as an array or a list of pairs)."""
-    return float(cumulative_length(uv)[-1])
+    return float(leg_lengths(uv).sum())
 
 
 def cumulative_length(uv: np.ndarray) -> np.ndarray:
     """Length along the polyline at each of its points, from 0 at the first (a single 0
     for a single point or none)."""
-    uv = np.asarray(uv, float).reshape(-1, 2)
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(uv, axis=0).T))])
+    return np.concatenate([[0.0], np.cumsum(leg_lengths(uv))])
 
 
 def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) -> Metrics:
@@ -113,8 +117,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) ->
     if not swath_m > 0:
         raise ValueError(f"swath_m must be positive, got {swath_m}")
     uv = path.uv
-    leg_lengths = np.hypot(*np.diff(uv, axis=0).T) if len(uv) > 1 else np.zeros(0)
-    length = float(leg_lengths.sum())
+    legs = leg_lengths(uv)
+    length = float(legs.sum())
     in_transition = path.kind[1:] == TRANSITION
     free_cells = int(grid.free.sum())
     first = first_cover_leg(grid, uv, swath_m)
@@ -131,8 +135,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) ->
         evenness_cv=float(visits.std() / mean) if mean > 0 else 0.0,
         nt=path.nt,
         max_transition_steps=path.max_transition_steps,
-        transition_share=float(leg_lengths[in_transition].sum() / length) if length else 0.0,
-        completion_length_m=float(leg_lengths[path.kind[1:] == COMPLETION].sum()),
+        transition_share=float(legs[in_transition].sum() / length) if length else 0.0,
+        completion_length_m=float(legs[path.kind[1:] == COMPLETION].sum()),
         surveillance=surveillance(grid, uv, swath_m, speed_m_s, first),
     )
 
