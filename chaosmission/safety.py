@@ -20,6 +20,7 @@ returned, written or uploaded.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -29,7 +30,7 @@ from shapely.geometry import Polygon
 
 from chaosmission.errors import SafetyViolation
 from chaosmission.fence import fence_polygons
-from chaosmission.items import MAV, MissionBundle
+from chaosmission.items import MAV, MissionBundle, MissionItem
 from chaosmission.mission import POSITIONAL_COMMANDS, is_ardupilot_home, mission_positions
 from chaosmission.projection import LocalField, project_field
 
@@ -143,15 +144,8 @@ def check_bundle(bundle: MissionBundle) -> GateResult:
     margins it was planned with. A command that moves the vehicle in a way the gate cannot
     follow (a jump, a reposition) is refused.
     """
-    inclusion, exclusion = fence_polygons(bundle.fence)
-    if not inclusion:
-        raise SafetyViolation("the mission carries no inclusion geofence, so its legs cannot "
-                              "be checked; refusing to send an unchecked mission")
-    fence = shapely.union_all(inclusion)
-    if not isinstance(fence, Polygon):
-        raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
+    local = _bundle_fence(tuple(bundle.fence))
     _refuse_unfollowable(bundle)
-    local = project_field(fence, tuple(exclusion), None)
 
     def check(stops: list[tuple[str, float, float]]) -> GateResult:
         lat = np.array([s[1] for s in stops])
@@ -171,6 +165,20 @@ def check_bundle(bundle: MissionBundle) -> GateResult:
             for point in rally:
                 check([stops[k - 1], point])
     return result
+
+
+@functools.lru_cache(maxsize=8)
+def _bundle_fence(fence_items: tuple[MissionItem, ...]) -> LocalField:
+    """A bundle's own fence as a local field. Every sortie of a plan carries the same
+    fence items, so the polygons are rebuilt from them once (cached on the items)."""
+    inclusion, exclusion = fence_polygons(fence_items)
+    if not inclusion:
+        raise SafetyViolation("the mission carries no inclusion geofence, so its legs cannot "
+                              "be checked; refusing to send an unchecked mission")
+    fence = shapely.union_all(inclusion)
+    if not isinstance(fence, Polygon):
+        raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
+    return project_field(fence, tuple(exclusion), None)
 
 
 def _refuse_unfollowable(bundle: MissionBundle) -> None:
