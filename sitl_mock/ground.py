@@ -11,11 +11,12 @@ from __future__ import annotations
 import time
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from chaosmission.items import MissionItem
 from sitl_mock.link import MAV, Endpoint, open_endpoint
+from sitl_mock.missions import item_from_message, item_int_message
 
 
 @dataclass
@@ -70,11 +71,7 @@ class GroundStation:
                 item.autocontinue, item.param1, item.param2, item.param3, item.param4,
                 item.x / 1e7, item.y / 1e7, item.z, mission_type,
             )
-        return MAV.MAVLink_mission_item_int_message(
-            system, component, item.seq, item.frame, item.command, item.current,
-            item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-            item.x, item.y, item.z, mission_type,
-        )
+        return item_int_message(item, self.target, mission_type, item.current)
 
     def upload(
         self,
@@ -123,10 +120,7 @@ class GroundStation:
             )
             if msg is None:
                 return None
-            items.append(MissionItem(
-                msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1,
-                msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z, msg.mission_type,
-            ))
+            items.append(replace(item_from_message(msg), current=msg.current))
         self.send(MAV.MAVLink_mission_ack_message(
             system, component, MAV.MAV_MISSION_ACCEPTED, mission_type
         ))

@@ -89,6 +89,16 @@ RALLY_COMMANDS = frozenset({MAV.MAV_CMD_NAV_RALLY_POINT})
 Partner = tuple[int, int]
 
 
+def item_int_message(item: MissionItem, target: tuple[int, int], mission_type: int,
+                     current: int) -> Any:
+    """MISSION_ITEM_INT carrying ``item`` to ``target`` (system, component)."""
+    return MAV.MAVLink_mission_item_int_message(
+        target[0], target[1], item.seq, item.frame, item.command, current,
+        item.autocontinue, item.param1, item.param2, item.param3, item.param4,
+        item.x, item.y, item.z, mission_type,
+    )
+
+
 def item_from_message(msg: Any) -> MissionItem:
     """A stored item from MISSION_ITEM_INT, or from the deprecated float MISSION_ITEM.
 
@@ -478,13 +488,7 @@ class MissionServer:
         current = int(
             msg.mission_type == MAV.MAV_MISSION_TYPE_MISSION and msg.seq == self._current_seq()
         )
-        self._send(
-            MAV.MAVLink_mission_item_int_message(
-                partner[0], partner[1], item.seq, item.frame, item.command, current,
-                item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-                item.x, item.y, item.z, msg.mission_type,
-            )
-        )
+        self._send(item_int_message(item, partner, msg.mission_type, current))
 
     def _on_ack(self, msg: Any) -> None:
         partner = (msg.get_srcSystem(), msg.get_srcComponent())
