@@ -124,8 +124,7 @@ def _ring_latlon(
     """
     vertices: list[tuple[float, float]] = []
     for lon, lat, *_ in coords:
-        key = (degrees_to_e7(lat), degrees_to_e7(lon))
-        if not vertices or key != (degrees_to_e7(vertices[-1][0]), degrees_to_e7(vertices[-1][1])):
+        if not vertices or not _same_e7((lat, lon), vertices[-1]):
             vertices.append((lat, lon))
     while len(vertices) > 1 and _same_e7(vertices[0], vertices[-1]):
         vertices.pop()

@@ -613,14 +613,13 @@ def _checked_field(parsed: _Parsed) -> Field:
     """Run the checks that need the whole field, then build the Field."""
     ctx = parsed.context
     fence_area = _single_fence(parsed)
-    _check_fence_extent(ctx, fence_area)
+    frame = _check_fence_extent(ctx, fence_area)
     _check_swapped(ctx, fence_area, parsed.nofly, parsed.home)
     fence = fence_area.polygon
     holes = [
         _Area(f"{fence_area.where}, hole {k}", hole) for k, hole in enumerate(fence_area.holes)
     ]
     nofly = parsed.nofly + holes
-    frame = frame_centred_on(fence)
     _check_free_area(ctx, frame, fence_area, nofly)
     if parsed.home is not None:
         _check_home(ctx, frame, fence, nofly, parsed.home)
@@ -644,8 +643,9 @@ def _single_fence(parsed: _Parsed) -> _Area:
     return parsed.fences[0]
 
 
-def _check_fence_extent(ctx: _Context, fence: _Area) -> None:
-    """Refuse fences across the antimeridian and fences larger than MAX_FENCE_SIZE_M."""
+def _check_fence_extent(ctx: _Context, fence: _Area) -> LocalFrame:
+    """Refuse fences across the antimeridian and fences larger than MAX_FENCE_SIZE_M;
+    returns the local frame centred on the fence that the later checks measure in."""
     min_lon, _, max_lon, _ = fence.polygon.bounds
     if max_lon - min_lon > 180.0:
         problem = "geofence spans more than 180° of longitude (the antimeridian is not supported)"
@@ -659,6 +659,7 @@ def _check_fence_extent(ctx: _Context, fence: _Area) -> None:
             f"{MAX_FENCE_SIZE_M / 1000.0:.0f} km limit (a coordinate typo?)"
         )
         raise ctx.error(fence.where, problem)
+    return frame
 
 
 def _diameter(points: np.ndarray, block: int = 256) -> float:
