@@ -116,9 +116,6 @@ class UniformPolicy:
     def done(self):  # noqa: D102
         return False
 
-    def progress(self):  # noqa: D102
-        return 0.0
-
     def revisit(self, decomposition, targets):  # noqa: D102
         return None
 

@@ -47,7 +47,8 @@ class CoveragePolicy(Protocol):
         """The path starts at ``start``."""
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
-        """Waypoints flown on the first visit of ``rect``, before its iterations."""
+        """Waypoints flown before the iterations of a visit of ``rect`` (the policy keeps
+        track of which rectangles it has lapped, e.g. once per pass)."""
 
     def cover(self, rect: Rect, point: Point, n: int) -> np.ndarray:
         """Up to ``n`` waypoints covering ``rect``, from the current ``point``."""
@@ -58,11 +59,9 @@ class CoveragePolicy(Protocol):
     def done(self) -> bool:
         """True once the patrol has reached its goal (e.g. a coverage level)."""
 
-    def progress(self) -> float:
-        """Covered share of the free cells so far (0 when the policy does not track it)."""
-
     def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int] | None:
-        """The targets worth visiting in the next loop, or None for the paper's closed walk."""
+        """The targets to visit in the next loop (in any order, from wherever the path is),
+        or None for the paper's closed walk."""
 
     def unfinished(self, decomposition: Decomposition) -> list[int]:
         """Sub-regions that still hold uncovered free cells."""
@@ -95,10 +94,6 @@ class PaperPolicy:
     def done(self) -> bool:
         """The paper runs its loops to the end."""
         return False
-
-    def progress(self) -> float:
-        """The paper does not track coverage while planning."""
-        return 0.0
 
     def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int] | None:
         """Every loop is the paper's closed connected-path."""
@@ -237,8 +232,9 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
 
     N1 is split among the ``targets`` (default: every sub-region, as in the paper); other
     sub-regions are only passed through. A loop is the paper's closed connected-path, or,
-    when the policy names the sub-regions still worth a visit (``policy.revisit``), an open
-    walk through those from wherever the path is. The loops stop early once
+    when the policy names the sub-regions to visit (``policy.revisit``: the guided policy's
+    next pass, or the sub-regions it has not finished), an open walk through those from
+    wherever the path is. The loops stop early once
     ``policy.done()`` or when it names no sub-region to revisit; ``complete`` then walks
     through every sub-region the policy reports unfinished and
     covers whatever free cells are left (up to the policy's goal).
@@ -256,7 +252,6 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
     builder.add([start_uv], START, start, 0)
     policy.begin(start_uv)
     walk = connected_path(decomposition, start, order, rng, targets)
-    lapped: set[int] = set()
     for loop in range(loops):
         stops = policy.revisit(decomposition, chosen.tolist())
         if stops is not None:
@@ -268,7 +263,7 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
             if loop > 0 and order == "random":
                 walk = connected_path(decomposition, start, order, rng, targets)
             legs = zip(walk, walk[1:] + walk[:1], strict=True)
-        _loop(decomposition, legs, budget, lapped, builder, policy, loop)
+        _loop(decomposition, legs, budget, builder, policy, loop)
         if policy.done():
             break
     if complete:
@@ -281,16 +276,14 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
 
 
 def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int | None]],
-          budget: np.ndarray, lapped: set[int], builder: _PathBuilder,
-          policy: CoveragePolicy, loop: int) -> None:
+          budget: np.ndarray, builder: _PathBuilder, policy: CoveragePolicy,
+          loop: int) -> None:
     """One loop: cover each sub-region at its first visit, transit between neighbours."""
     seen: set[int] = set()
     for here, there in legs:
         if here not in seen and budget[here] > 0:
             rect = decomposition.subregions[here].rect
-            if here not in lapped:
-                builder.add(policy.perimeter(rect, builder.last), PERIMETER, here, loop)
-                lapped.add(here)
+            builder.add(policy.perimeter(rect, builder.last), PERIMETER, here, loop)
             builder.add(policy.cover(rect, builder.last, int(budget[here])), COVERAGE, here,
                         loop)
             seen.add(here)

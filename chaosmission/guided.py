@@ -29,12 +29,16 @@ safety zones and transitions of at most two steps:
   predictability (``bench/predictability.py`` prints the curve).
 * A draw whose best candidate would add less than ``LEAVE_BELOW`` of fresh ground's cells
   per metre is not flown; after ``PATIENCE`` such draws in a row the sub-region is left.
-  Later loops visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable
-  cells uncovered, and the bar drops by ``BAR_DECAY`` per loop.
-* The first visit of a sub-region flies one lap of its rectangle, half a swath inside the
-  sides that border blocked cells and on the sides shared with free neighbours: the lap
-  sweeps the edge strips (which straight legs between interior points touch only at their
-  ends) once, the chaotic legs do the rest.
+* Loops. A patrol of several loops flies several passes: each loop after the first starts
+  the coverage afresh (every free cell counts as uncovered again, laps included), so each
+  pass covers the whole field again and the revisit interval of a cell is about a pass.
+  With a coverage goal (``until_coverage``) the loops instead finish one pass: later loops
+  visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable cells
+  uncovered, and the bar drops by ``BAR_DECAY`` per loop.
+* The first visit of a sub-region in a pass flies one lap of its rectangle, half a swath
+  inside the sides that border blocked cells and on the sides shared with free
+  neighbours: the lap sweeps the edge strips (which straight legs between interior points
+  touch only at their ends) once, the chaotic legs do the rest.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
   keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
   ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
@@ -212,8 +216,12 @@ class CoverageRaster:
     def __init__(self, grid: Grid, radius: float) -> None:
         self.grid = grid
         self.radius = radius
-        self.uncovered = grid.free.copy()
         self.free_cells = int(grid.free.sum())
+        self.reset()
+
+    def reset(self) -> None:
+        """Every free cell uncovered: the start of a pass."""
+        self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
 
     def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
@@ -261,6 +269,7 @@ class GuidedPolicy:
         self.until = until_coverage
         self.last: Point = (math.nan, math.nan)
         self._reach_cache: dict[Rect, np.ndarray] = {}
+        self._lapped: set[Rect] = set()
 
     def _fly(self, point: Point) -> Point:
         self.raster.fly(self.last, point)
@@ -361,9 +370,11 @@ class GuidedPolicy:
         return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
-        """One lap of the rectangle (see ``_lap_offsets``) from its corner nearest ``point``."""
-        if not self.lap:
+        """One lap of the rectangle (see ``_lap_offsets``) from its corner nearest ``point``,
+        on its first visit in the pass."""
+        if not self.lap or rect in self._lapped:
             return np.empty((0, 2))
+        self._lapped.add(rect)
         t = interior(rect, self._lap_offsets(rect))
         corners = np.array([(t.u0, t.v0), (t.u1, t.v0), (t.u1, t.v1), (t.u0, t.v1)])
         corners = np.unique(corners, axis=0) if (t.width == 0 or t.height == 0) else corners
@@ -438,21 +449,31 @@ class GuidedPolicy:
         """True once the coverage goal, if any, is reached."""
         return self.until is not None and self.raster.fraction >= self.until
 
-    def progress(self) -> float:
-        """Covered share of the free cells so far."""
-        return self.raster.fraction
-
     def revisit(self, decomposition: Decomposition, targets: list[int]) -> list[int]:
-        """The targets not yet finished: a loop through nearly covered sub-regions costs
-        transitions and gains little, and what little is left there goes to the completion
-        phase. The bar a candidate must pass to be flown drops by ``BAR_DECAY`` each loop;
-        after ``MAX_GUIDED_LOOPS`` loops every target counts as finished.
+        """The targets of the next loop. Without a coverage goal a loop after the first is
+        a new pass (see ``new_pass``): every target. With one, the targets not yet
+        finished: a loop through nearly covered sub-regions costs transitions and gains
+        little, and what little is left there goes to the completion phase; the bar a
+        candidate must pass to be flown drops by ``BAR_DECAY`` each loop, and after
+        ``MAX_GUIDED_LOOPS`` loops every target counts as finished.
         """
+        if self.until is None and self._loops > 0:
+            self.new_pass()
+            return list(targets)
         self.leave_below = LEAVE_BELOW * BAR_DECAY**self._loops
         self._loops += 1
         if self._loops > MAX_GUIDED_LOOPS:
             return []
         return [t for t in targets if not self._finished(decomposition.subregions[t].rect)]
+
+    def new_pass(self) -> None:
+        """Start the coverage afresh from the current point, laps and bar included: a
+        patrol's next pass covers the whole field again, not only what the last one
+        missed."""
+        self.raster.reset()
+        self._lapped.clear()
+        self.leave_below = LEAVE_BELOW
+        self.begin(self.last)
 
     def unfinished(self, decomposition: Decomposition) -> list[int]:
         """Sub-regions that still hold uncovered free cells."""

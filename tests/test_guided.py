@@ -24,7 +24,7 @@ from chaosmission.guided import (
     key_from_seed,
     pick,
 )
-from chaosmission.metrics import length_for_coverage
+from chaosmission.metrics import covered_cells, length_for_coverage, path_length
 from chaosmission.pipeline import PlanSettings, plan_field
 from chaosmission.projection import LocalField
 from tests.conftest import PAPER_FIELD, PAPER_FRAME
@@ -99,6 +99,28 @@ def test_completion_reaches_every_free_cell():
 def test_until_coverage_stops_at_the_goal():
     p = plan_field(PAPER_FIELD, PlanSettings(seed=4, until_coverage=0.9, **OPEN))
     assert 0.9 <= p.metrics.coverage_fraction < 0.97
+
+
+def test_each_loop_is_a_new_pass_over_the_field():
+    """An operator who asks for three loops gets three patrol passes, not one pass and two
+    top-ups: each loop on its own covers most of the field, with its own lap, and the
+    first loop is the one-loop patrol."""
+    one = plan_field(SQUARE, PlanSettings(seed=3, **OPEN))
+    three = plan_field(SQUARE, PlanSettings(seed=3, loops=3, **OPEN))
+    free = three.grid.free.sum()
+    for loop in range(3):
+        mine = three.path.loop == loop
+        assert (three.path.kind[mine] == PERIMETER).sum() == 5
+        assert covered_cells(three.grid, three.path.uv[mine], 5.0).sum() > 0.8 * free
+    np.testing.assert_array_equal(three.path.uv[three.path.loop == 0], one.path.uv)
+    assert 2.5 < path_length(three.path.uv) / path_length(one.path.uv) < 3.5
+    assert three.metrics.surveillance.cells_revisited_share > 0.9
+
+
+def test_with_a_coverage_goal_later_loops_only_finish_the_pass():
+    p = plan_field(SQUARE, PlanSettings(seed=3, until_coverage=0.97, **OPEN))
+    assert (p.path.kind == PERIMETER).sum() == 5
+    assert p.path.loop.max() >= 1
 
 
 def test_laps_run_inside_the_subregions():

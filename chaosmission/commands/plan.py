@@ -51,7 +51,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help=f"chaotic iterations per loop, split by sub-region area "
                         f"(default {DEFAULT_N1})")
     g.add_argument("--loops", type=int, default=1,
-                   help="loops of the coverage connected-path (default 1)")
+                   help="loops of the coverage connected-path (default 1); guided: each "
+                        "loop is a new pass over the whole field, lap included")
     g.add_argument("--order", choices=ORDERS, default="cw",
                    help="order of sub-regions: clockwise, counter-clockwise, or random per loop")
     g.add_argument("--resolution-m", type=float, default=DEFAULT_RESOLUTION_M,
