@@ -10,7 +10,8 @@ Sub-regions passed through on the way between two chosen ones get transition ste
 
 The covering procedure spends N1 iterations per loop, split in proportion to sub-region
 area (largest remainder, each at least 1), at each sub-region's first visit in a loop;
-after the last sub-region the walk returns to the start sub-region, which ends the loop.
+after the last sub-region the paper's closed walk returns to the start sub-region, which
+ends the loop (a policy's open walks, see :func:`cover`, end at their last stop).
 How the waypoints inside a rectangle are chosen is a :class:`CoveragePolicy`: the paper's
 (:class:`PaperPolicy`) or the default guided one (:mod:`chaosmission.guided`).
 """
@@ -157,9 +158,12 @@ def check_connected(decomposition: Decomposition) -> None:
 
 
 def connected_path(decomposition: Decomposition, start: int, order: str,
-                   rng: np.random.Generator, targets: Sequence[int] | None = None) -> list[int]:
-    """A closed walk from ``start`` visiting every sub-region of ``targets`` (default: all),
-    passing through others where the graph needs it (``start`` not repeated at the end).
+                   rng: np.random.Generator, targets: Sequence[int] | None = None,
+                   closed: bool = True) -> list[int]:
+    """A walk from ``start`` visiting every sub-region of ``targets`` (default: all),
+    passing through others where the graph needs it. Closed, it goes on back towards
+    ``start`` (not repeated at the end): the paper's loop. Open, it ends at the last
+    target: a policy's walk from wherever the path is has no reason to head back.
     """
     if order not in ORDERS:
         raise PlanningError(f"order must be one of {', '.join(ORDERS)}, got {order!r}")
@@ -170,7 +174,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
     wanted[start] = True
     if order == "random":
         rest = [r for r in rng.permutation(n).tolist() if r != start and wanted[r]]
-        return _join(graph, [start, *rest])
+        return _join(graph, [start, *rest], closed)
     angles = _angles(decomposition)
     sign = -1.0 if order == "cw" else 1.0
     visited = ~wanted
@@ -185,7 +189,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
         visited[best] = True
         chosen.append(int(best))
         current = int(best)
-    return _join(graph, chosen)
+    return _join(graph, chosen, closed)
 
 
 def _angles(decomposition: Decomposition) -> np.ndarray:
@@ -195,12 +199,14 @@ def _angles(decomposition: Decomposition) -> np.ndarray:
     return np.arctan2(centres[:, 1] - centroid[1], centres[:, 0] - centroid[0])
 
 
-def _join(graph: csr_matrix, stops: list[int]) -> list[int]:
-    """Connect consecutive stops (and the last back to the first) by shortest hop paths."""
+def _join(graph: csr_matrix, stops: list[int], closed: bool) -> list[int]:
+    """Connect consecutive stops (and, closed, the last back to the first) by shortest hop
+    paths."""
+    ends = stops + stops[:1] if closed else stops
     walk = [stops[0]]
-    for a, b in zip(stops, stops[1:] + stops[:1], strict=True):
+    for a, b in zip(ends[:-1], ends[1:], strict=True):
         walk.extend(_hop_path(graph, a, b)[1:])
-    return walk[:-1] if len(walk) > 1 else walk  # the walk's end is its start
+    return walk[:-1] if closed and len(walk) > 1 else walk  # a closed walk ends at its start
 
 
 def _hop_path(graph: csr_matrix, a: int, b: int) -> list[int]:
@@ -257,7 +263,8 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
         if stops is not None:
             if not stops:
                 break
-            open_walk = connected_path(decomposition, builder.region, order, rng, stops)
+            open_walk = connected_path(decomposition, builder.region, order, rng, stops,
+                                       closed=False)
             legs = zip(open_walk, [*open_walk[1:], None], strict=True)
         else:
             if loop > 0 and order == "random":
@@ -270,7 +277,8 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
         gaps = policy.unfinished(decomposition)
         if gaps:
             _complete(decomposition,
-                      connected_path(decomposition, builder.region, order, rng, gaps),
+                      connected_path(decomposition, builder.region, order, rng, gaps,
+                                     closed=False),
                       builder, policy)
     return builder.build()
 

@@ -80,7 +80,8 @@ from chaosmission.grid import Grid
 from chaosmission.swath import capsule_cells
 
 DEFAULT_CANDIDATES = 4
-# A sub-region counts as done (left, and not visited again by later loops) once less than
+# A sub-region counts as done (left, and not visited again by the later loops of a coverage
+# goal) once less than
 # this share of the cells its waypoints can reach is uncovered: the last few cells cost the
 # most flight, and the completion phase covers them with short legs.
 REVISIT_SHARE = 0.08
@@ -467,12 +468,10 @@ class GuidedPolicy:
         return [t for t in targets if not self._finished(decomposition.subregions[t].rect)]
 
     def new_pass(self) -> None:
-        """Start the coverage afresh from the current point, laps and bar included: a
-        patrol's next pass covers the whole field again, not only what the last one
-        missed."""
+        """Start the coverage afresh from the current point, laps included: a patrol's
+        next pass covers the whole field again, not only what the last one missed."""
         self.raster.reset()
         self._lapped.clear()
-        self.leave_below = LEAVE_BELOW
         self.begin(self.last)
 
     def unfinished(self, decomposition: Decomposition) -> list[int]:

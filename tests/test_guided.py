@@ -11,7 +11,7 @@ from hypothesis.extra.numpy import arrays
 
 from chaosmission.chaos import iterate
 from chaosmission.coverage import COMPLETION, COVERAGE, PERIMETER
-from chaosmission.decomposition import Rect
+from chaosmission.decomposition import Rect, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
@@ -117,10 +117,36 @@ def test_each_loop_is_a_new_pass_over_the_field():
     assert three.metrics.surveillance.cells_revisited_share > 0.9
 
 
+@pytest.mark.parametrize("until, kept", [(0.97, True), (None, False)])
+def test_only_a_patrol_without_a_coverage_goal_starts_afresh(until, kept):
+    """With a goal, a reset would undo the progress the goal is measured on (and the loops
+    would never reach it); without one, a later loop is a new pass."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    parts = decompose(grid, min_side_m=5.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(3), until_coverage=until)
+    policy.begin((50.0, 50.0))
+    policy.revisit(parts, [0])
+    policy.cover(parts.subregions[0].rect, (50.0, 50.0), 20)
+    covered = policy.raster.covered_cells
+    policy.revisit(parts, [0])
+    assert (policy.raster.covered_cells == covered) is kept
+    assert policy.raster.covered_cells > 0
+
+
 def test_with_a_coverage_goal_later_loops_only_finish_the_pass():
     p = plan_field(SQUARE, PlanSettings(seed=3, until_coverage=0.97, **OPEN))
     assert (p.path.kind == PERIMETER).sum() == 5
     assert p.path.loop.max() >= 1
+
+
+def test_every_pass_laps_every_target_of_a_field_of_several_subregions():
+    one = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, **OPEN))
+    two = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, loops=2, order="random", **OPEN))
+    laps = one.path.kind == PERIMETER
+    assert len(set(one.path.region[laps].tolist())) >= 3
+    for loop in (0, 1):
+        mine = (two.path.kind == PERIMETER) & (two.path.loop == loop)
+        assert set(two.path.region[mine].tolist()) == set(one.path.region[laps].tolist())
 
 
 def test_laps_run_inside_the_subregions():

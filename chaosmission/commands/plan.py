@@ -87,9 +87,11 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help="guided: fly loops until this share of the free cells is covered "
                         "(0-1], then complete it; replaces --loops")
     g.add_argument("--complete", action="store_true",
-                   help="guided: finish with a completion phase that covers every free cell")
+                   help="guided: finish with a completion phase that covers every free cell "
+                        "(in the last pass, with --loops)")
     g.add_argument("--no-perimeter", action="store_true",
-                   help="guided: no lap of each sub-region's edges on its first visit")
+                   help="guided: no lap of each sub-region's edges on its first visit in a "
+                        "pass")
 
 
 FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
