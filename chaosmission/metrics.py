@@ -20,6 +20,7 @@ from scipy.ndimage import label
 
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.grid import Grid
+from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
@@ -182,13 +183,14 @@ def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
             for leg in legs_reaching(grid, uv, swath_m, levels)]
 
 
-def flown_coverage(plan, lon: np.ndarray, lat: np.ndarray) -> float:
-    """Covered share of the plan's free cells by a flown track given in lon/lat degrees
-    (e.g. a vehicle's reported positions), with the plan's swath."""
-    x, y = plan.local.frame.to_local(np.asarray(lon, float), np.asarray(lat, float))
-    u, v = plan.grid.to_grid_frame(x, y)
-    covered = covered_cells(plan.grid, np.column_stack([u, v]), plan.settings.swath_m)
-    return float(covered.sum() / plan.grid.free.sum())
+def flown_coverage(grid: Grid, frame: LocalFrame, swath_m: float, lon: np.ndarray,
+                   lat: np.ndarray) -> float:
+    """Covered share of a plan's free cells (``grid``, in local ``frame``) by a flown track
+    given in lon/lat degrees (e.g. a vehicle's reported positions), with the swath."""
+    x, y = frame.to_local(np.asarray(lon, float), np.asarray(lat, float))
+    u, v = grid.to_grid_frame(x, y)
+    covered = covered_cells(grid, np.column_stack([u, v]), swath_m)
+    return float(covered.sum() / grid.free.sum())
 
 
 @dataclass(frozen=True)

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import json
 import re
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from chaosmission import metrics
 from chaosmission.cli import main
+from chaosmission.commands.fly import FlownTrack, coverage_basis, coverage_line
+from chaosmission.commands.upload import Sortie
+from chaosmission.qgc_plan import read_plan
+from chaosmission.sortie_geojson import sortie_path
 from tests.conftest import MISSIONS
 
 pytest.importorskip("sitl_mock")
@@ -19,8 +25,6 @@ TIME_FACTOR = "50"
 def test_demo_flight_stays_in_the_fence_and_covers_about_what_was_planned(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    if not hasattr(metrics, "flown_coverage"):
-        pytest.skip("chaosmission.metrics.flown_coverage is not there yet")
     argv = ["fly", "--sim", str(FIELD), "--seed", "3", "--time-factor", TIME_FACTOR,
             "--out", str(tmp_path / "plan"), "--quiet"]  # fmt: skip
     assert main(argv) == 0  # a reported position outside the fence would exit 3
@@ -40,10 +44,56 @@ def test_demo_flies_a_plan_folder_and_reports_what_it_flew(
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "read back identical" in out
-    assert re.search(r"flew \d+ reported positions", out)
+    match = re.search(r"coverage flown ([\d.]+)% \(from \d+ reported positions\) vs planned "
+                      r"([\d.]+)%", out)
+    assert match, out
+    flown, planned = (float(value) / 100 for value in match.groups())
+    assert flown >= planned - 0.05, out
 
 
 def test_fly_refuses_to_run_without_the_simulator(tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as caught:
         main(["fly", str(tmp_path)])
     assert caught.value.code == 2
+
+
+def _folder_sortie(tmp_path: Path, field: Path = FIELD, seed: str = "4") -> Sortie:
+    folder = tmp_path / "plan"
+    assert main(["plan", str(field), "--seed", seed, "--out", str(folder)]) == 0
+    path = folder / "sortie-01.plan"
+    return Sortie(path, 1, 1, read_plan(path))
+
+
+def _planned_track(sortie: Sortie) -> FlownTrack:
+    lat, lon = np.array(sortie_path(sortie.bundle)).T
+    return FlownTrack(lat, lon)
+
+
+def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
+    tmp_path: Path
+) -> None:
+    sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5")
+    report = json.loads((sortie.path.parent / "report.json").read_text())
+    basis = coverage_basis(sortie)
+    assert basis.grid.free_area_m2 == report["free_area_m2"]  # the farm's cells come back exactly
+    line = coverage_line(replace(sortie, count=2), _planned_track(sortie))
+    planned = report["sorties"][0]["coverage_added"]
+    assert f"vs planned {planned:.1%} for sortie 1 of 2 at swath 10 m" in line
+    flown = float(re.search(r"coverage flown ([\d.]+)%", line).group(1)) / 100
+    assert abs(flown - planned) < 0.02, line
+
+
+def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
+    sortie = _folder_sortie(tmp_path)
+    track = _planned_track(sortie)
+    report = sortie.path.parent / "report.json"
+    report.write_text("{not json")
+    assert coverage_line(sortie, track) == (
+        f"flew {len(track.lat)} reported positions; {report} cannot be read, so the planned "
+        "coverage is not known")
+    report.write_text("{}")
+    assert "does not describe the plan's grid (KeyError('frame'))" in coverage_line(sortie, track)
+    report.unlink()
+    assert coverage_line(sortie, track).endswith(
+        "the planned coverage is known only for a plan folder (with its report.json) or a "
+        "field file")

@@ -39,8 +39,11 @@ from chaosmission.commands.upload import (
 from chaosmission.errors import FlightFailed, LinkLost, SafetyViolation
 from chaosmission.exports import add_mission_options
 from chaosmission.fence import fence_polygons
+from chaosmission.grid import Grid, rasterize
 from chaosmission.items import MissionBundle
+from chaosmission.metrics import flown_coverage
 from chaosmission.mission import mission_positions
+from chaosmission.projection import LocalFrame, project_field
 from chaosmission.upload import (
     LinkSettings,
     UploadReport,
@@ -231,33 +234,82 @@ async def _link_lost(vehicle: VehicleSession) -> None:
             )
 
 
-def coverage_line(sortie: Sortie, track: FlownTrack) -> str:
-    """Compare the coverage flown with the planned one, when this run planned the field."""
-    if sortie.plan is None:
-        return (
-            f"flew {len(track.lat)} reported positions; the planned coverage is known only "
-            "when fly plans the field itself (give it the field file)"
-        )
-    from chaosmission.metrics import flown_coverage
+@dataclass(frozen=True)
+class CoverageBasis:
+    """What the coverage flown is measured on: the plan's free cells and local frame, its
+    swath, the coverage the sortie was planned to add, and how the cells were obtained."""
 
-    flown = flown_coverage(sortie.plan, track.lon, track.lat)
-    planned = planned_coverage(sortie)
+    grid: Grid
+    frame: LocalFrame
+    swath_m: float
+    planned: float
+    source: str = ""
+
+
+def coverage_line(sortie: Sortie, track: FlownTrack) -> str:
+    """Compare the coverage flown with the planned one, when the plan is known."""
+    basis = coverage_basis(sortie)
+    if isinstance(basis, str):
+        return f"flew {len(track.lat)} reported positions; {basis}"
+    flown = flown_coverage(basis.grid, basis.frame, basis.swath_m, track.lon, track.lat)
     of_sortie = f" for sortie {sortie.number} of {sortie.count}" if sortie.count > 1 else ""
     return (
         f"coverage flown {flown:.1%} (from {len(track.lat)} reported positions) vs planned "
-        f"{planned:.1%}{of_sortie} at swath {sortie.plan.metrics.swath_m:g} m"
+        f"{basis.planned:.1%}{of_sortie} at swath {basis.swath_m:g} m{basis.source}"
     )
 
 
-def planned_coverage(sortie: Sortie) -> float:
-    """Return the coverage the sortie was planned to add (the whole plan's for one sortie).
-
-    With several sorties the plan folder's report.json says what each one adds; the
-    flown figure of a later sortie can exceed it, as it also counts ground covered before.
-    """
+def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
+    """The plan's cells when this run planned the field; for a plan folder, the cells
+    rebuilt from the sortie's own fence with report.json's frame, grid and margins (the
+    fence is what the plan was made for, after any fit to the vehicle's storage); else
+    why the coverage cannot be measured. A plan folder whose report.json cannot be read
+    still flew: the reason is printed, not raised."""
     report_path = sortie.path.parent / "report.json"
-    if sortie.count > 1 and report_path.is_file():
-        sorties = json.loads(report_path.read_text()).get("sorties", [])
+    report = None
+    if report_path.is_file():
+        try:
+            report = json.loads(report_path.read_text())
+        except (OSError, ValueError):
+            return f"{report_path} cannot be read, so the planned coverage is not known"
+    if sortie.plan is not None:
+        plan = sortie.plan
+        return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m,
+                             planned_coverage(sortie, report, plan.metrics.coverage_fraction))
+    if report is None:
+        return ("the planned coverage is known only for a plan folder (with its report.json) "
+                "or a field file")
+    try:
+        return _folder_basis(sortie, report)
+    except (KeyError, TypeError, ValueError) as exc:
+        return (f"{report_path} does not describe the plan's grid ({exc!r}), so the planned "
+                "coverage is not known")
+
+
+def _folder_basis(sortie: Sortie, report: dict) -> CoverageBasis:
+    """Rebuild a plan folder's free cells from the sortie's fence and report.json."""
+    frame = LocalFrame(float(report["frame"]["lon0"]), float(report["frame"]["lat0"]))
+    inclusion, exclusion = fence_polygons(sortie.bundle.fence)
+    local = project_field(shapely.union_all(inclusion), tuple(exclusion), None, frame)
+    grid = rasterize(local, float(report["resolution_m"]), float(report["fence_margin_m"]),
+                     float(report["nofly_margin_m"]), float(report["grid_angle_deg"]))
+    planned_area = float(report["free_area_m2"])
+    drift = grid.free_area_m2 / planned_area - 1.0
+    source = "" if abs(drift) < 1e-9 else (
+        f" (measured on cells rebuilt from the sortie's fence, whose free area is "
+        f"{abs(drift):.1%} {'larger' if drift > 0 else 'smaller'} than the plan's)")
+    return CoverageBasis(grid, frame, float(report["swath_m"]),
+                         planned_coverage(sortie, report, float(report["coverage_fraction"])),
+                         source)
+
+
+def planned_coverage(sortie: Sortie, report: dict | None, whole: float) -> float:
+    """Return the coverage the sortie was planned to add: ``whole`` (the plan's) for one
+    sortie; with several, what report.json says this one adds. The flown figure of a later
+    sortie can exceed it, as it also counts ground covered before.
+    """
+    if sortie.count > 1 and report is not None:
+        sorties = report.get("sorties", [])
         if len(sorties) >= sortie.number:
             return float(sorties[sortie.number - 1]["coverage_added"])
-    return float(sortie.plan.metrics.coverage_fraction)
+    return whole
