@@ -87,13 +87,44 @@ def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
     sortie = _folder_sortie(tmp_path)
     track = _planned_track(sortie)
     report = sortie.path.parent / "report.json"
+    good = json.loads(report.read_text())
+
+    def reason_for(body: str) -> str:
+        report.write_text(body)
+        line = coverage_line(sortie, track)
+        prefix = f"flew {len(track.lat)} reported positions; {report} does not describe the plan ("
+        assert line.startswith(prefix) and line.endswith("), so the planned coverage is not known")
+        return line[len(prefix):-len("), so the planned coverage is not known")]
+
+    assert reason_for("{}") == "no 'coverage_fraction'"
+    assert reason_for("null") == reason_for("[1]") == "it is not a JSON object"
+    for key, value, reason in [
+        ("free_area_m2", 0, "0 is not a positive finite number"),
+        ("resolution_m", -1, "-1 is not a positive finite number"),
+        ("grid_angle_deg", "nan", "'nan' is not a finite number"),
+        ("frame", {"lon0": 8.5, "lat0": 95}, "frame centre (8.5, 95.0) is not a lon/lat position"),
+    ]:
+        assert reason_for(json.dumps({**good, key: value})) == reason, key
+    many = {**good, "sorties": [{"file": "sortie-07", "coverage_added": 0.5}] * 2}
+    assert reason_for(json.dumps(many)) == "none of its 2 sorties is sortie-01"
+    report.write_text(json.dumps(good))  # the paper case's grid-aligned edges come back smaller
+    assert "cells rebuilt from the sortie's fence, which hold" in coverage_line(sortie, track)
     report.write_text("{not json")
     assert coverage_line(sortie, track) == (
         f"flew {len(track.lat)} reported positions; {report} cannot be read, so the planned "
         "coverage is not known")
-    report.write_text("{}")
-    assert "does not describe the plan's grid (KeyError('frame'))" in coverage_line(sortie, track)
     report.unlink()
     assert coverage_line(sortie, track).endswith(
         "the planned coverage is known only for a plan folder (with its report.json) or a "
         "field file")
+
+
+def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(tmp_path: Path) -> None:
+    folder = tmp_path / "plan"
+    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--out", str(folder)]
+    assert main(argv) == 0
+    path = folder / "sortie-02.plan"
+    sortie = Sortie(path, 1, 1, read_plan(path))  # as `fly DIR/sortie-02.plan` resolves it
+    added = json.loads((folder / "report.json").read_text())["sorties"][1]["coverage_added"]
+    assert f"vs planned {added:.1%} for sortie 2 of 2 at swath 10 m" in coverage_line(
+        sortie, _planned_track(sortie))

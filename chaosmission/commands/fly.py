@@ -36,7 +36,7 @@ from chaosmission.commands.upload import (
     upload_with_bar,
     vehicle_link,
 )
-from chaosmission.errors import FlightFailed, LinkLost, SafetyViolation
+from chaosmission.errors import FlightFailed, LinkLost, PlanningError, SafetyViolation
 from chaosmission.exports import add_mission_options
 from chaosmission.fence import fence_polygons
 from chaosmission.grid import Grid, rasterize
@@ -117,13 +117,13 @@ def run(args: argparse.Namespace) -> int:
     with vehicle_link(args, sortie.bundle, say, time_factor=args.time_factor) as (settings, cap):
         report, track = asyncio.run(_upload_and_fly(sortie, settings, cap, args, bar))
     print(summary_line(sortie, report))
-    print(coverage_line(sortie, track))
     breach = track.outside_fence(sortie.bundle)
     if breach is not None:
         raise SafetyViolation(
             f"{sortie.path}: the flown track left the geofence at lat {breach[0]:.7f}, "
             f"lon {breach[1]:.7f}"
         )
+    print(coverage_line(sortie, track))
     return 0
 
 
@@ -237,12 +237,14 @@ async def _link_lost(vehicle: VehicleSession) -> None:
 @dataclass(frozen=True)
 class CoverageBasis:
     """What the coverage flown is measured on: the plan's free cells and local frame, its
-    swath, the coverage the sortie was planned to add, and how the cells were obtained."""
+    swath, the coverage the sortie was planned to add (and which sortie of how many it
+    is), and how the cells were obtained."""
 
     grid: Grid
     frame: LocalFrame
     swath_m: float
     planned: float
+    of_sortie: str = ""
     source: str = ""
 
 
@@ -252,10 +254,9 @@ def coverage_line(sortie: Sortie, track: FlownTrack) -> str:
     if isinstance(basis, str):
         return f"flew {len(track.lat)} reported positions; {basis}"
     flown = flown_coverage(basis.grid, basis.frame, basis.swath_m, track.lon, track.lat)
-    of_sortie = f" for sortie {sortie.number} of {sortie.count}" if sortie.count > 1 else ""
     return (
         f"coverage flown {flown:.1%} (from {len(track.lat)} reported positions) vs planned "
-        f"{basis.planned:.1%}{of_sortie} at swath {basis.swath_m:g} m{basis.source}"
+        f"{basis.planned:.1%}{basis.of_sortie} at swath {basis.swath_m:g} m{basis.source}"
     )
 
 
@@ -263,53 +264,75 @@ def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
     """The plan's cells when this run planned the field; for a plan folder, the cells
     rebuilt from the sortie's own fence with report.json's frame, grid and margins (the
     fence is what the plan was made for, after any fit to the vehicle's storage); else
-    why the coverage cannot be measured. A plan folder whose report.json cannot be read
-    still flew: the reason is printed, not raised."""
+    why the coverage cannot be measured. The flight has happened by then, so a report.json
+    that cannot be used is named in the line, never raised."""
     report_path = sortie.path.parent / "report.json"
-    report = None
-    if report_path.is_file():
-        try:
-            report = json.loads(report_path.read_text())
-        except (OSError, ValueError):
-            return f"{report_path} cannot be read, so the planned coverage is not known"
-    if sortie.plan is not None:
-        plan = sortie.plan
-        return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m,
-                             planned_coverage(sortie, report, plan.metrics.coverage_fraction))
-    if report is None:
+    if not report_path.is_file():
+        if sortie.plan is not None:
+            plan = sortie.plan
+            return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m,
+                                 plan.metrics.coverage_fraction)
         return ("the planned coverage is known only for a plan folder (with its report.json) "
                 "or a field file")
     try:
-        return _folder_basis(sortie, report)
-    except (KeyError, TypeError, ValueError) as exc:
-        return (f"{report_path} does not describe the plan's grid ({exc!r}), so the planned "
+        report = json.loads(report_path.read_text())
+    except (OSError, ValueError):
+        return f"{report_path} cannot be read, so the planned coverage is not known"
+    try:
+        if not isinstance(report, dict):
+            raise ValueError("it is not a JSON object")
+        return _basis(sortie, report)
+    except (KeyError, TypeError, ValueError, PlanningError) as exc:
+        reason = f"no {exc.args[0]!r}" if isinstance(exc, KeyError) else str(exc)
+        return (f"{report_path} does not describe the plan ({reason}), so the planned "
                 "coverage is not known")
 
 
-def _folder_basis(sortie: Sortie, report: dict) -> CoverageBasis:
-    """Rebuild a plan folder's free cells from the sortie's fence and report.json."""
-    frame = LocalFrame(float(report["frame"]["lon0"]), float(report["frame"]["lat0"]))
+def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
+    """The plan's cells (this run's, or rebuilt for a plan folder) and what report.json
+    says the sortie adds."""
+    planned, of_sortie = planned_coverage(sortie, report)
+    if sortie.plan is not None:
+        plan = sortie.plan
+        return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
+                             of_sortie)
+    frame = report["frame"]
+    lon0, lat0 = _number(frame["lon0"]), _number(frame["lat0"])
+    if not (-180.0 <= lon0 <= 180.0 and -90.0 <= lat0 <= 90.0):
+        raise ValueError(f"frame centre ({lon0}, {lat0}) is not a lon/lat position")
     inclusion, exclusion = fence_polygons(sortie.bundle.fence)
-    local = project_field(shapely.union_all(inclusion), tuple(exclusion), None, frame)
-    grid = rasterize(local, float(report["resolution_m"]), float(report["fence_margin_m"]),
-                     float(report["nofly_margin_m"]), float(report["grid_angle_deg"]))
-    planned_area = float(report["free_area_m2"])
-    drift = grid.free_area_m2 / planned_area - 1.0
-    source = "" if abs(drift) < 1e-9 else (
-        f" (measured on cells rebuilt from the sortie's fence, whose free area is "
-        f"{abs(drift):.1%} {'larger' if drift > 0 else 'smaller'} than the plan's)")
-    return CoverageBasis(grid, frame, float(report["swath_m"]),
-                         planned_coverage(sortie, report, float(report["coverage_fraction"])),
-                         source)
+    local = project_field(shapely.union_all(inclusion), tuple(exclusion), None,
+                          LocalFrame(lon0, lat0))
+    grid = rasterize(local, _number(report["resolution_m"], positive=True),
+                     _number(report["fence_margin_m"]), _number(report["nofly_margin_m"]),
+                     _number(report["grid_angle_deg"]))
+    lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
+    source = "" if lost == 0 else (
+        f" (measured on cells rebuilt from the sortie's fence, which hold {abs(lost):.0f} m2 "
+        f"{'less' if lost > 0 else 'more'} free area than the plan's)")
+    return CoverageBasis(grid, local.frame, _number(report["swath_m"], positive=True),
+                         planned, of_sortie, source)
 
 
-def planned_coverage(sortie: Sortie, report: dict | None, whole: float) -> float:
-    """Return the coverage the sortie was planned to add: ``whole`` (the plan's) for one
-    sortie; with several, what report.json says this one adds. The flown figure of a later
-    sortie can exceed it, as it also counts ground covered before.
+def _number(value: object, positive: bool = False) -> float:
+    """A finite float from report.json (positive if asked), else ValueError."""
+    number = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(number) or (positive and number <= 0):
+        raise ValueError(f"{value!r} is not a {'positive ' if positive else ''}finite number")
+    return number
+
+
+def planned_coverage(sortie: Sortie, report: dict) -> tuple[float, str]:
+    """The coverage the sortie was planned to add, and which sortie of how many it is.
+
+    With several sorties, report.json says what each one adds (found by file name, so a
+    sortie file given on its own counts too); the flown figure of a later sortie can
+    exceed it, as it also counts ground covered before. With one, it is the plan's.
     """
-    if sortie.count > 1 and report is not None:
-        sorties = report.get("sorties", [])
-        if len(sorties) >= sortie.number:
-            return float(sorties[sortie.number - 1]["coverage_added"])
-    return whole
+    sorties = report.get("sorties") or []
+    if len(sorties) <= 1:
+        return _number(report["coverage_fraction"]), ""
+    for number, entry in enumerate(sorties, start=1):
+        if entry.get("file") == sortie.path.stem:
+            return _number(entry["coverage_added"]), f" for sortie {number} of {len(sorties)}"
+    raise ValueError(f"none of its {len(sorties)} sorties is {sortie.path.stem}")
