@@ -81,9 +81,8 @@ from chaosmission.swath import capsule_cells
 
 DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by the later loops of a coverage
-# goal) once less than
-# this share of the cells its waypoints can reach is uncovered: the last few cells cost the
-# most flight, and the completion phase covers them with short legs.
+# goal) once less than this share of the cells its waypoints can reach is uncovered: the
+# last few cells cost the most flight, and the completion phase covers them with short legs.
 REVISIT_SHARE = 0.08
 # A draw is flown only if its best candidate adds at least this share of fresh ground's new
 # cells per metre; after PATIENCE draws in a row that do not, the sub-region is left.
@@ -134,16 +133,21 @@ def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
     return guess
 
 
+def acceptable(score: np.ndarray, accept_share: float = ACCEPT_SHARE) -> np.ndarray:
+    """Which candidates of each set (the last axis of ``score``) are within
+    ``accept_share`` of their set's best score."""
+    return score >= accept_share * score.max(axis=-1, keepdims=True)
+
+
 def pick(points: np.ndarray, score: np.ndarray, guess: np.ndarray | None,
          accept_share: float = ACCEPT_SHARE) -> np.ndarray:
     """Per candidate set (rows of ``points`` (s, k, 2) and ``score`` (s, k)), the index
     of the candidate flown: the best if ``guess`` is None, else the acceptable candidate
-    (within ``accept_share`` of the row's best score) farthest from ``guess``."""
+    (see ``acceptable``) farthest from ``guess``."""
     if guess is None:
         return score.argmax(axis=1)
-    acceptable = score >= accept_share * score.max(axis=1, keepdims=True)
     distance = np.hypot(points[..., 0] - guess[0], points[..., 1] - guess[1])
-    return np.where(acceptable, distance, -1.0).argmax(axis=1)
+    return np.where(acceptable(score, accept_share), distance, -1.0).argmax(axis=1)
 
 
 class KeyedOrbits:
@@ -354,7 +358,7 @@ class GuidedPolicy:
         (draws are pooled in blocks of one point per orbit, so that is its index modulo
         the number of orbits)."""
         guess = None
-        if draw.steer and (score >= self.accept_share * score.max()).sum() > 1:
+        if draw.steer and acceptable(score, self.accept_share).sum() > 1:
             guess = self.guess(draw, self.last, self._guess_rng)
         best = int(pick(points[None], score[None], guess, self.accept_share)[0])
         self.orbits.rekey(best % len(self.orbits.states))

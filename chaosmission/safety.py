@@ -168,9 +168,11 @@ def check_bundle(bundle: MissionBundle) -> GateResult:
 
 
 @functools.lru_cache(maxsize=8)
-def _bundle_fence(fence_items: tuple[MissionItem, ...]) -> LocalField:
-    """A bundle's own fence as a local field. Every sortie of a plan carries the same
-    fence items, so the polygons are rebuilt from them once (cached on the items)."""
+def bundle_fence_shapes(fence_items: tuple[MissionItem, ...]
+                        ) -> tuple[Polygon, tuple[Polygon, ...]]:
+    """A bundle's own fence in lon/lat: the one area its inclusion fences form, and its
+    exclusion zones. Every sortie of a plan carries the same fence items, so the polygons
+    are rebuilt from them once (cached on the items)."""
     inclusion, exclusion = fence_polygons(fence_items)
     if not inclusion:
         raise SafetyViolation("the mission carries no inclusion geofence, so its legs cannot "
@@ -178,7 +180,12 @@ def _bundle_fence(fence_items: tuple[MissionItem, ...]) -> LocalField:
     fence = shapely.union_all(inclusion)
     if not isinstance(fence, Polygon):
         raise SafetyViolation("the inclusion geofences do not form one area; refusing to send")
-    return project_field(fence, tuple(exclusion), None)
+    return fence, tuple(exclusion)
+
+
+def _bundle_fence(fence_items: tuple[MissionItem, ...]) -> LocalField:
+    """A bundle's own fence as a local field, in a frame centred on it."""
+    return project_field(*bundle_fence_shapes(fence_items), None)
 
 
 def _refuse_unfollowable(bundle: MissionBundle) -> None:

@@ -43,7 +43,9 @@ from chaosmission.grid import Grid, rasterize
 from chaosmission.items import MissionBundle
 from chaosmission.metrics import flown_coverage
 from chaosmission.mission import mission_positions
+from chaosmission.pipeline import Plan
 from chaosmission.projection import LocalFrame, project_field
+from chaosmission.safety import bundle_fence_shapes
 from chaosmission.upload import (
     LinkSettings,
     UploadReport,
@@ -269,9 +271,7 @@ def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
     report_path = sortie.path.parent / "report.json"
     if not report_path.is_file():
         if sortie.plan is not None:
-            plan = sortie.plan
-            return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m,
-                                 plan.metrics.coverage_fraction)
+            return _plan_basis(sortie.plan, sortie.plan.metrics.coverage_fraction)
         return ("the planned coverage is known only for a plan folder (with its report.json) "
                 "or a field file")
     try:
@@ -293,15 +293,13 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     says the sortie adds."""
     planned, of_sortie = planned_coverage(sortie, report)
     if sortie.plan is not None:
-        plan = sortie.plan
-        return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
-                             of_sortie)
+        return _plan_basis(sortie.plan, planned, of_sortie)
     frame = report["frame"]
     lon0, lat0 = _number(frame["lon0"]), _number(frame["lat0"])
     if not (-180.0 <= lon0 <= 180.0 and -90.0 <= lat0 <= 90.0):
         raise ValueError(f"frame centre ({lon0}, {lat0}) is not a lon/lat position")
-    inclusion, exclusion = fence_polygons(sortie.bundle.fence)
-    local = project_field(shapely.union_all(inclusion), tuple(exclusion), None,
+    # The gate has checked this fence before the flight, so its shapes are cached.
+    local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
                           LocalFrame(lon0, lat0))
     grid = rasterize(local, _number(report["resolution_m"], positive=True),
                      _number(report["fence_margin_m"]), _number(report["nofly_margin_m"]),
@@ -312,6 +310,12 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
         f"{'less' if lost > 0 else 'more'} free area than the plan's)")
     return CoverageBasis(grid, local.frame, _number(report["swath_m"], positive=True),
                          planned, of_sortie, source)
+
+
+def _plan_basis(plan: Plan, planned: float, of_sortie: str = "") -> CoverageBasis:
+    """The cells of a plan this run made itself."""
+    return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
+                         of_sortie)
 
 
 def _number(value: object, positive: bool = False) -> float:
