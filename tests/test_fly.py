@@ -107,6 +107,8 @@ def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
         assert reason_for(json.dumps({**good, key: value})) == reason, key
     many = {**good, "sorties": [{"file": "sortie-07", "coverage_added": 0.5}] * 2}
     assert reason_for(json.dumps(many)) == "none of its 2 sorties is sortie-01"
+    assert reason_for(json.dumps({**good, "sorties": [1, 2]})) == (
+        "its sortie 1 is not a JSON object")
     report.write_text(json.dumps(good))  # the paper case's grid-aligned edges come back smaller
     assert "cells rebuilt from the sortie's fence, which hold" in coverage_line(sortie, track)
     report.write_text("{not json")

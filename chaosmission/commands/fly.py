@@ -337,6 +337,8 @@ def planned_coverage(sortie: Sortie, report: dict) -> tuple[float, str]:
     if len(sorties) <= 1:
         return _number(report["coverage_fraction"]), ""
     for number, entry in enumerate(sorties, start=1):
+        if not isinstance(entry, dict):
+            raise ValueError(f"its sortie {number} is not a JSON object")
         if entry.get("file") == sortie.path.stem:
             return _number(entry["coverage_added"]), f" for sortie {number} of {len(sorties)}"
     raise ValueError(f"none of its {len(sorties)} sorties is {sortie.path.stem}")
