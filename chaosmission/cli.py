@@ -2,8 +2,9 @@
 
 Each sub-command lives in ``chaosmission/commands/<name>.py`` with a ``register(subparsers)``
 that adds its parser and sets ``run=function(args) -> int``. This module only dispatches and
-turns every :class:`~chaosmission.errors.ChaosmissionError` into one line on stderr and its
-exit code, so that no user ever sees a traceback for bad input.
+turns every :class:`~chaosmission.errors.ChaosmissionError` into one line on stderr (one per
+problem, where an error lists several) and its exit code, so that no user ever sees a
+traceback for bad input.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except ChaosmissionError as exc:
-        print(f"chaosmission: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():  # several problems: one line each
+            print(f"chaosmission: {line}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("chaosmission: interrupted", file=sys.stderr)

@@ -32,6 +32,12 @@ class SafetyViolation(ChaosmissionError):
     exit_code = 3
 
 
+class ParameterProblem(ChaosmissionError):
+    """The vehicle's parameters would abort the sortie or fly it otherwise than planned."""
+
+    exit_code = 2
+
+
 class VehicleLinkError(ChaosmissionError):
     """Base of the errors raised while talking to a vehicle (upload, read-back, flight)."""
 

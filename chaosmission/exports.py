@@ -47,15 +47,14 @@ from chaosmission.items import MissionBundle, MissionItem
 from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
 from chaosmission.outputs import finite_or_none, report, write_json
 from chaosmission.pipeline import Plan, PlanSettings
+from chaosmission.preflight import SortieNeeds, requirements, sortie_needs
 from chaosmission.projection import LocalFrame, frame_centred_on
 from chaosmission.qgc_plan import write_plan
 from chaosmission.safety import check_bundle
 from chaosmission.sortie_geojson import write_sortie_geojson
 from chaosmission.sorties import (
-    CLIMB_RATE_M_S,
     DEFAULT_ENDURANCE_MIN,
     DEFAULT_MAX_ITEMS,
-    DESCENT_RATE_M_S,
     Patrol,
     Sortie,
     SortieLimits,
@@ -87,7 +86,12 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
                         "straight line home is safe; else the safe leg and land), or loiter "
                         "above home")
     g.add_argument("--firmware", choices=FIRMWARES, default=_DEFAULTS.firmware,
-                   help="autopilot the files are for (default px4)")
+                   help="autopilot the files are for, and whose flight model times and "
+                        "shapes the patrol (default px4)")
+    g.add_argument("--tracking-allowance-m", type=float, default=None, metavar="M",
+                   help="added to both margins while planning, for the vehicle's own "
+                        "excursion from the planned line at corners (default: the "
+                        "firmware's measured one, 3 for px4, 2 for ardupilot)")
     g.add_argument("--max-items", type=int, default=DEFAULT_MAX_ITEMS,
                    help=f"mission items the vehicle stores per sortie (default "
                         f"{DEFAULT_MAX_ITEMS}, PX4's default; ArduPilot on 16 KiB ~650)")
@@ -272,8 +276,8 @@ class _Margins:
 
     def __init__(self, field: Field, frame: LocalFrame, settings: PlanSettings) -> None:
         self.frame = frame
-        self.fence_margin_m = settings.fence_margin_m
-        self.nofly_margin_m = settings.nofly_margin_m
+        self.fence_margin_m = settings.fence_clearance_m
+        self.nofly_margin_m = settings.nofly_clearance_m
         self.fence = self._shrunk(field.geofence)
         self.allowed = self.pieces(list(field.nofly))
 
@@ -375,7 +379,7 @@ class Exporter:
                 write_waypoints(bundle, stem.with_suffix(".waypoints"))
             if "geojson" in self.formats:
                 write_sortie_geojson(bundle, stem.with_suffix(".geojson"), sortie.index,
-                                     sortie.length_m)
+                                     sortie.length_m, sortie.flight_time_s)
 
     def write_preview(self, plan: Plan, folder: Path) -> None:
         """preview.png of the whole patrol."""
@@ -414,6 +418,8 @@ class Exporter:
                         "speed_m_s": self.settings.speed_m_s, "end": self.settings.end,
                         "firmware": self.settings.firmware, "formats": list(self.formats)},
             "fence_fit": fence_fit_report(self.fence_fit),
+            "vehicle_parameters": parameters_report(patrol_needs(
+                patrol, self.settings, plan.settings.tracking_allowance_m)),
         }
 
 
@@ -451,6 +457,9 @@ def sortie_report(sortie: Sortie, free_area_m2: float) -> dict:
         "chaotic_waypoints": sortie.path_last - sortie.path_first + 1,
         "length_m": round(sortie.length_m, 2),
         "flight_time_s": round(sortie.flight_time_s, 1),
+        "takeoff_s": round(sortie.time.takeoff_s, 1),
+        "legs_s": round(sortie.time.legs_s, 1),
+        "landing_s": round(sortie.time.landing_s, 1),
         "end_action": sortie.end_action,
         "end_used": sortie.end_used,
         "coverage_added": sortie.coverage_added,
@@ -477,9 +486,26 @@ def patrol_report(patrol: Patrol, limits: SortieLimits, settings: MissionSetting
         "endurance_min": limits.endurance_min,
         "budget_km": limits.budget_km,
         "speed_m_s": settings.speed_m_s,
-        "climb_rate_m_s": CLIMB_RATE_M_S,
-        "descent_rate_m_s": DESCENT_RATE_M_S,
+        "flight_model": f"{settings.firmware} (chaosmission.flight_model, firmware defaults)",
     }
+
+
+def patrol_needs(patrol: Patrol, settings: MissionSettings,
+                 tracking_allowance_m: float) -> SortieNeeds:
+    """What the patrol's most demanding sortie asks of the vehicle's parameters."""
+    home = patrol.home_xy
+    each = [sortie_needs(settings.firmware, settings.speed_m_s, settings.altitude_m, home,
+                         s.xy, tracking_allowance_m, s.end_used == "rtl")
+            for s in patrol.sorties]
+    return SortieNeeds(settings.firmware, settings.speed_m_s, settings.altitude_m,
+                       max((n.farthest_m for n in each), default=0.0),
+                       max((n.first_waypoint_m for n in each), default=0.0),
+                       tracking_allowance_m, any(n.ends_with_rtl for n in each))
+
+
+def parameters_report(needs: SortieNeeds) -> list[dict]:
+    """The vehicle parameters a plan relies on, at the firmware's defaults elsewhere."""
+    return [{"name": r.name, "needed": r.needed, "why": r.why} for r in requirements(needs)]
 
 
 def fence_fit_report(fit: FieldFit | None) -> dict | None:

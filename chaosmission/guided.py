@@ -76,6 +76,7 @@ import numpy as np
 
 from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect, SubRegion
+from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
 from chaosmission.swath import capsule_cells
 
@@ -249,12 +250,14 @@ class CoverageRaster:
 
 
 class GuidedPolicy:
-    """Keyed candidate orbits chosen by new coverage per metre (see the module docstring)."""
+    """Keyed candidate orbits chosen by new coverage per second of modelled flight, or per
+    metre without a flight model (see the module docstring)."""
 
     def __init__(self, grid: Grid, swath_m: float, key: bytes, candidates: int = DEFAULT_CANDIDATES,
                  k: float = DEFAULT_K, perimeter: bool = True,
                  until_coverage: float | None = None, warp: bool = True,
-                 accept_share: float = ACCEPT_SHARE) -> None:
+                 accept_share: float = ACCEPT_SHARE,
+                 flight_model: FlightModel | None = None) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
         if not 0.0 < accept_share <= 1.0:
@@ -265,6 +268,7 @@ class GuidedPolicy:
         self._guess_rng = self.orbits.generator()
         self.min_leg = swath_m
         self.revisit_share = REVISIT_SHARE
+        self.flight_model = flight_model
         self.fresh_rate = swath_m / grid.resolution_m**2  # new cells per metre, fresh ground
         self.leave_below = LEAVE_BELOW
         self.accept_share = accept_share
@@ -273,17 +277,21 @@ class GuidedPolicy:
         self.warp = warp
         self.until = until_coverage
         self.last: Point = (math.nan, math.nan)
+        self.previous: Point | None = None
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._lapped: set[Rect] = set()
 
     def _fly(self, point: Point) -> Point:
         self.raster.fly(self.last, point)
+        if point != self.last:
+            self.previous = self.last
         self.last = point
         return point
 
     def begin(self, start: Point) -> None:
-        """The path starts at ``start``: its swath counts as covered."""
+        """The path starts at ``start`` (from rest): its swath counts as covered."""
         self.last = start
+        self.previous = None
         self._fly(start)
 
     def place(self, states: np.ndarray, draw: Draw) -> np.ndarray:
@@ -309,17 +317,28 @@ class GuidedPolicy:
                                      centres[None, :, 1] - points[:, None, 1]), axis=1)
         return centres[nearest]
 
-    def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray]:
-        """The next keyed candidates (``pooled`` steps of every orbit) and their scores."""
+    def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next keyed candidates (``pooled`` steps of every orbit), their scores and
+        their new cells per metre."""
         states = np.vstack([self.orbits.advance() for _ in range(draw.pooled)])
         points = self.place(states, draw)
-        return points, self.score(self.last, points)
+        return points, *self.rates(self.last, points)
 
-    def score(self, start: Point, points: np.ndarray) -> np.ndarray:
-        """New cells per metre of each leg from ``start`` (legs shorter than a swath count
-        as a swath long)."""
-        lengths = np.maximum(np.hypot(*(points - np.asarray(start)).T), self.min_leg)
-        return self.raster.gains(start, points) / lengths
+    def rates(self, start: Point, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The score of each leg from ``start`` and its new cells per metre.
+
+        The score is new cells per second as the flight model flies the leg after arriving
+        from the previous waypoint (the turn at ``start`` included): a sharp reversal costs
+        seconds that its length does not show. Without a flight model it is new cells per
+        metre. Per metre is what the bar for leaving a sub-region is measured in (how much
+        of a leg still finds fresh ground). A leg counts at least as long as a swath, and
+        at least as long in time as a swath at the cruise speed."""
+        gains = self.raster.gains(start, points)
+        per_metre = gains / np.maximum(np.hypot(*(points - np.asarray(start)).T), self.min_leg)
+        if self.flight_model is None:
+            return per_metre, per_metre
+        seconds = self.flight_model.candidate_times(start, self.previous, points)
+        return gains / np.maximum(seconds, self.min_leg / self.flight_model.cruise_m_s), per_metre
 
     def choices(self, draw: Draw, start: Point, rng: np.random.Generator, sets: int,
                 away_from: np.ndarray | None = None) -> np.ndarray:
@@ -334,9 +353,9 @@ class GuidedPolicy:
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
             points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw)
-            score = self.score(start, points).reshape(sets, k)
+            score, per_metre = (r.reshape(sets, k) for r in self.rates(start, points))
             points = points.reshape(sets, k, 2)
-            flown = score.max(axis=1) >= draw.bar
+            flown = per_metre.max(axis=1) >= draw.bar
             index = pick(points[flown], score[flown], away_from, self.accept_share)
             chosen.append(points[flown][np.arange(len(index)), index])
             if sum(map(len, chosen)) >= sets:
@@ -404,8 +423,8 @@ class GuidedPolicy:
         while (len(points) < n and misses < PATIENCE and not self.done()
                and not self._finished(rect)):
             draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate)
-            candidates, score = self._draw(draw)
-            if score.max() < draw.bar:
+            candidates, score, per_metre = self._draw(draw)
+            if per_metre.max() < draw.bar:
                 misses += 1
                 continue
             misses = 0
@@ -448,7 +467,7 @@ class GuidedPolicy:
         """One transition step: the best of ``TRANSITION_DRAWS`` draws of the keyed
         candidates in ``rect``."""
         draw = Draw(rect, self.margin, pooled=TRANSITION_DRAWS, steer=False)
-        return self._take(draw, *self._draw(draw))
+        return self._take(draw, *self._draw(draw)[:2])
 
     def done(self) -> bool:
         """True once the coverage goal, if any, is reached."""
@@ -476,7 +495,7 @@ class GuidedPolicy:
         next pass covers the whole field again, not only what the last one missed."""
         self.raster.reset()
         self._lapped.clear()
-        self.begin(self.last)
+        self.raster.fly(self.last, self.last)  # the vehicle flies on: no new start
 
     def unfinished(self, decomposition: Decomposition) -> list[int]:
         """Sub-regions that still hold uncovered free cells."""
@@ -493,5 +512,5 @@ class GuidedPolicy:
         todo = self._cells(region.rect)
         points: list[Point] = []
         while todo.any() and not self.done():
-            points.append(self._take(draw, *self._draw(draw)))
+            points.append(self._take(draw, *self._draw(draw)[:2]))
         return np.array(points).reshape(-1, 2)

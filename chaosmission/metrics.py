@@ -19,6 +19,7 @@ import numpy as np
 from scipy.ndimage import label
 
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
+from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
 from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
@@ -113,8 +114,14 @@ def cumulative_length(uv: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(leg_lengths(uv))])
 
 
-def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) -> Metrics:
-    """All metrics of a coverage path (``speed_m_s`` turns lengths into flight time)."""
+def cumulative_time(uv: np.ndarray, model: FlightModel) -> np.ndarray:
+    """Modelled flight seconds along the polyline at each of its points, from 0 at the first
+    (the path flown from rest to rest, every inner point a corner)."""
+    return np.concatenate([[0.0], np.cumsum(model.leg_times(uv))])
+
+
+def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) -> Metrics:
+    """All metrics of a coverage path (``model`` turns legs into flight time)."""
     if not swath_m > 0:
         raise ValueError(f"swath_m must be positive, got {swath_m}")
     uv = path.uv
@@ -138,7 +145,7 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, speed_m_s: float) ->
         max_transition_steps=path.max_transition_steps,
         transition_share=float(legs[in_transition].sum() / length) if length else 0.0,
         completion_length_m=float(legs[path.kind[1:] == COMPLETION].sum()),
-        surveillance=surveillance(grid, uv, swath_m, speed_m_s, first),
+        surveillance=surveillance(grid, uv, swath_m, model, first),
     )
 
 
@@ -198,7 +205,7 @@ class Surveillance:
     """What a patrol looks like from one spot on the ground.
 
     A pass over a cell is a run of consecutive legs whose swath covers its centre; the
-    revisit interval is the flight time between the starts of two passes (at ``speed``).
+    revisit interval is the modelled flight time between the starts of two passes.
     """
 
     revisit_mean_min: float | None
@@ -208,7 +215,7 @@ class Surveillance:
     coverage_curve: tuple[float, ...]
 
 
-def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, speed_m_s: float,
+def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, model: FlightModel,
                  first: np.ndarray | None = None) -> Surveillance:
     """Revisit intervals, the largest never-covered patch and the coverage curve (coverage
     after each tenth of the path's length); ``first`` is :func:`first_cover_leg`'s result
@@ -218,7 +225,7 @@ def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, speed_m_s: float,
     gap_labels, count = label(grid.free & (first < 0))
     largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
     cum = cumulative_length(uv)
-    mean, worst, revisited = _revisits(grid, uv, swath_m, cum / speed_m_s / 60.0)
+    mean, worst, revisited = _revisits(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)
     first = first[grid.free]
     reached = np.where(first >= 0, cum[np.minimum(np.maximum(first, 0) + 1, len(cum) - 1)],
                        np.inf)

@@ -77,6 +77,8 @@ def report(plan: Plan) -> dict:
         "resolution_m": s.resolution_m,
         "fence_margin_m": s.fence_margin_m,
         "nofly_margin_m": s.nofly_margin_m,
+        "tracking_allowance_m": s.tracking_allowance_m,
+        "firmware": s.firmware,
         "grid_angle_deg": plan.grid.angle_deg,
         "decomposition": plan.decomposition.method,
         "source": plan.field.source if plan.field else None,
@@ -105,6 +107,7 @@ def report(plan: Plan) -> dict:
         "completion_length_m": m.completion_length_m,
         "surveillance": {
             "speed_m_s": s.speed_m_s,
+            "firmware": s.firmware,
             "revisit_mean_min": m.surveillance.revisit_mean_min,
             "revisit_max_min": m.surveillance.revisit_max_min,
             "cells_revisited_share": m.surveillance.cells_revisited_share,

@@ -8,6 +8,7 @@ nobody can guess is still one its operator can replay.
 
 from __future__ import annotations
 
+import math
 import secrets
 import time
 from collections.abc import Callable
@@ -21,6 +22,7 @@ from chaosmission.coverage import CoveragePath, CoveragePolicy, PaperPolicy, cov
 from chaosmission.decomposition import Decomposition, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
+from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid, rasterize
 from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
 from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
@@ -49,7 +51,12 @@ class PlanSettings:
 
     ``method`` "guided" (default, see :mod:`chaosmission.guided`) or "paper" (the paper's
     covering procedure as written). ``complete`` adds the completion phase; None adds it
-    when ``until_coverage`` is set, so that the goal is always reached.
+    when ``until_coverage`` is set, so that the goal is always reached. ``firmware`` and
+    ``speed_m_s`` choose the flight model (:mod:`chaosmission.flight_model`) the guided
+    choice and the flight-time figures use. ``tracking_allowance_m`` is added to both
+    margins while planning, for the vehicle's own excursion from the planned line (corner
+    cutting and overshoot); the CLI sets it per firmware (``tracking_allowance``), the
+    library leaves it at 0, so that a path is planned on the margins as given.
     """
 
     method: str = "guided"
@@ -71,6 +78,36 @@ class PlanSettings:
     seed: int | None = None
     start_xy: tuple[float, float] | None = None
     speed_m_s: float = 8.0
+    firmware: str = "px4"
+    tracking_allowance_m: float = 0.0
+
+    @property
+    def fence_clearance_m(self) -> float:
+        """How far the planned line keeps from the geofence: margin plus allowance."""
+        return self.fence_margin_m + self.tracking_allowance_m
+
+    @property
+    def nofly_clearance_m(self) -> float:
+        """How far the planned line keeps from every no-fly zone: margin plus allowance."""
+        return self.nofly_margin_m + self.tracking_allowance_m
+
+    @property
+    def flight_model(self) -> FlightModel:
+        """The firmware's flight model at the planned speed, with default parameters."""
+        return FlightModel(self.firmware, self.speed_m_s)
+
+
+def tracking_allowance(firmware: str) -> float:
+    """The default allowance for the vehicle's excursion from the planned line, in metres.
+
+    Measured in SITL at the default 8 m/s (bench/sitl_flights.py): PX4 v1.15 strays up to
+    2.5 m from the line (it switches waypoints NAV_ACC_RAD = 2 m before a corner and
+    overshoots a little), ArduPilot up to 1.6 m (it blends corners within WPNAV_RADIUS =
+    2 m). The allowance is the acceptance radius plus 1 m on PX4, the radius on ArduPilot;
+    ``upload`` refuses a vehicle whose acceptance radius exceeds it.
+    """
+    model = FlightModel(firmware, 1.0)
+    return model.acceptance_radius_m + (1.0 if firmware == "px4" else 0.0)
 
 
 @dataclass(frozen=True)
@@ -98,14 +135,15 @@ class Plan:
 
 def gate(points_xy: np.ndarray, settings: PlanSettings, local: LocalField,
          original: LocalField | None = None, describe=None) -> GateResult:
-    """Check a polyline with the plan's margins against the planned shapes and, when the
-    field was simplified to fit a vehicle's fence storage, against the user's original
-    shapes too: the simplification itself is then checked, not trusted."""
-    result = check_path(points_xy, local, settings.fence_margin_m, settings.nofly_margin_m,
-                        describe)
+    """Check a polyline with the plan's margins plus its tracking allowance against the
+    planned shapes and, when the field was simplified to fit a vehicle's fence storage,
+    against the user's original shapes too: the simplification itself is then checked, not
+    trusted. The line keeping margin + allowance is what lets the flown track keep the
+    margin."""
+    margins = settings.fence_clearance_m, settings.nofly_clearance_m
+    result = check_path(points_xy, local, *margins, describe)
     if original is not None:
-        check_path(points_xy, original, settings.fence_margin_m, settings.nofly_margin_m,
-                   describe)
+        check_path(points_xy, original, *margins, describe)
     return result
 
 
@@ -133,8 +171,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         user_field: Field | None = field_in
     else:
         local, user_field = field_in, None
+    if not (math.isfinite(settings.tracking_allowance_m) and settings.tracking_allowance_m >= 0):
+        raise PlanningError(f"tracking allowance {settings.tracking_allowance_m} m: must be a "
+                            "finite distance >= 0")
     grid = _timed(timings, "rasterize", lambda: rasterize(
-        local, settings.resolution_m, settings.fence_margin_m, settings.nofly_margin_m,
+        local, settings.resolution_m, settings.fence_clearance_m, settings.nofly_clearance_m,
         settings.grid_angle))
     parts = _timed(timings, "decompose", lambda: decompose(
         grid, min_side_m=settings.swath_m, method=settings.decomposition))
@@ -153,7 +194,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         original.geofence, original.nofly, original.home, local.frame)
     checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local, original_local))
     metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
-                                                         settings.speed_m_s))
+                                                         settings.flight_model))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                 checked, timings, original_local)
@@ -169,7 +210,8 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
         raise PlanningError(f"method must be 'guided' or 'paper', got {settings.method!r}")
     return GuidedPolicy(grid, settings.swath_m, key_from_seed(seed), settings.candidates,
                         settings.k, settings.perimeter, settings.until_coverage,
-                        accept_share=settings.accept_share)
+                        accept_share=settings.accept_share,
+                        flight_model=settings.flight_model)
 
 
 def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:
@@ -199,6 +241,8 @@ def _start_point(parts: Decomposition, local: LocalField, settings: PlanSettings
                 f"{what} ({given[0]:.1f}, {given[1]:.1f}) m is not in the free area once the "
                 f"fence margin ({settings.fence_margin_m:g} m) and no-fly margin "
                 f"({settings.nofly_margin_m:g} m) are applied"
+                + (f", each with the {settings.tracking_allowance_m:g} m tracking allowance"
+                   if settings.tracking_allowance_m else "")
             ) from None
         return float(u), float(v)
     areas = np.array([r.rect.area for r in parts.subregions])

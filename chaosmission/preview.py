@@ -108,15 +108,16 @@ def draw_field(ax, plan: Plan) -> None:
     """Geofence with its margin, no-fly zones with theirs, sub-regions and safety zones."""
     local, s = plan.local, plan.settings
     _outline(ax, local.geofence, color="black", lw=1.4, label="geofence")
-    if s.fence_margin_m > 0:
-        _outline(ax, local.geofence.buffer(-s.fence_margin_m), color="black", lw=0.7,
-                 ls="--", label=f"fence margin {s.fence_margin_m:g} m")
+    allowance = f" + {s.tracking_allowance_m:g} m tracking" if s.tracking_allowance_m else ""
+    if s.fence_clearance_m > 0:
+        _outline(ax, local.geofence.buffer(-s.fence_clearance_m), color="black", lw=0.7,
+                 ls="--", label=f"fence margin {s.fence_margin_m:g} m{allowance}")
     for k, zone in enumerate(local.nofly):
-        if s.nofly_margin_m > 0:
-            ax.add_patch(_patch(zone.buffer(s.nofly_margin_m), facecolor="none",
+        if s.nofly_clearance_m > 0:
+            ax.add_patch(_patch(zone.buffer(s.nofly_clearance_m), facecolor="none",
                                 edgecolor="tab:red", hatch="///", lw=0.6, alpha=0.6,
-                                label=f"no-fly margin {s.nofly_margin_m:g} m" if k == 0
-                                else None))
+                                label=f"no-fly margin {s.nofly_margin_m:g} m{allowance}"
+                                if k == 0 else None))
         ax.add_patch(_patch(zone, facecolor="tab:red", edgecolor="darkred", alpha=0.45,
                             lw=0.8, label="no-fly zone" if k == 0 else None))
     regions = [_rect_xy(plan, r.rect) for r in plan.decomposition.subregions]

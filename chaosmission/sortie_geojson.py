@@ -4,8 +4,9 @@ The file is a FeatureCollection with a single Feature: a LineString in [lon, lat
 (RFC 7946) through the places the vehicle flies, in order: take-off at home, every
 positional mission item, and home again when the sortie ends with a return to launch
 (a landing at home is itself a positional item; a loiter ends where it is). Its properties
-are ``sortie`` (number), ``length_m`` (path length as planned) and ``items`` (mission items
-uploaded, so the track can be matched with the vehicle's item count).
+are ``sortie`` (number), ``length_m`` (path length as planned), ``flight_time_s`` (the
+firmware's flight model, arming to disarming) and ``items`` (mission items uploaded, so the
+track can be matched with the vehicle's item count).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ class SortieTrack:
     positions: tuple[tuple[float, float], ...]
     sortie: int
     length_m: float
+    flight_time_s: float
     items: int
 
 
@@ -46,18 +48,22 @@ def sortie_path(bundle: MissionBundle) -> tuple[tuple[float, float], ...]:
 
 
 def write_sortie_geojson(
-    bundle: MissionBundle, path: str | os.PathLike[str], sortie: int, length_m: float
+    bundle: MissionBundle, path: str | os.PathLike[str], sortie: int, length_m: float,
+    flight_time_s: float,
 ) -> Path:
-    """Write sortie ``sortie``'s path (``length_m`` long) as GeoJSON, atomically."""
-    if not math.isfinite(length_m):
-        raise FieldError(f"{path}: sortie {sortie} length {length_m} is not a finite number")
+    """Write sortie ``sortie``'s path (``length_m`` long, ``flight_time_s`` in the air) as
+    GeoJSON, atomically."""
+    for name, value in (("length", length_m), ("flight time", flight_time_s)):
+        if not math.isfinite(value):
+            raise FieldError(f"{path}: sortie {sortie} {name} {value} is not a finite number")
     feature = {
         "type": "Feature",
         "geometry": {
             "type": "LineString",
             "coordinates": [[lon, lat] for lat, lon in sortie_path(bundle)],
         },
-        "properties": {"sortie": sortie, "length_m": length_m, "items": len(bundle.mission)},
+        "properties": {"sortie": sortie, "length_m": length_m,
+                       "flight_time_s": round(flight_time_s, 1), "items": len(bundle.mission)},
     }
     collection = {"type": "FeatureCollection", "features": [feature]}
     return atomic_write_text(path, json.dumps(collection, indent=1, allow_nan=False) + "\n")
@@ -81,6 +87,7 @@ def read_sortie_geojson(path: str | os.PathLike[str]) -> SortieTrack:
         positions=_positions(geometry.get("coordinates"), where),
         sortie=_integer(properties, "sortie", where),
         length_m=_number(properties, "length_m", where),
+        flight_time_s=_number(properties, "flight_time_s", where),
         items=_integer(properties, "items", where),
     )
 

@@ -5,19 +5,23 @@ A chaotic path over a real field is tens or hundreds of kilometres long. Each so
     home -> safe leg -> a contiguous run of the chaotic path -> safe leg (or RTL) -> home
 
 and fits both the vehicle's mission storage (``count_items`` of its waypoints: take-off,
-speed, end items included) and its endurance at the cruise speed (take-off and landing
-included). Sortie k+1 resumes the chaotic path at the waypoint after sortie k's last one,
-so the patrol as a whole is still the planned chaotic sequence, never a restart of it.
+speed, end items included) and its endurance, as the firmware's flight model
+(:mod:`chaosmission.flight_model`) times it: take-off, every leg with its corners, the
+legs home and the landing. Sortie k+1 resumes the chaotic path at the waypoint after
+sortie k's last one, so the patrol as a whole is still the planned chaotic sequence,
+never a restart of it.
 
-Each sortie takes the longest run that fits, greedily. A cheap lower bound (the straight
-line home instead of the safe leg) rules out most run ends at once; the remaining ends are
-tried from the longest down with their real safe legs (routing.py), and the first that fits
-is taken. Every finished sortie passes the independent safety gate, legs home included.
+Each sortie takes the longest run that fits, greedily. A cheap bound (the run's own
+modelled time, and the straight line home at cruise speed instead of the safe leg) rules
+out most run ends at once; the remaining ends are tried from the longest down with their
+real safe legs (routing.py) and the whole sortie timed, and the first that fits is taken.
+Every finished sortie passes the independent safety gate, legs home included.
 
 End actions: ``land`` flies the safe leg home and lands there; ``loiter`` flies it and holds
-above home for the operator; ``rtl`` lets the autopilot fly home in a straight line, which
-can cross a no-fly zone, so it is used only when that straight line passes the gate, and
-otherwise the sortie flies the safe leg and lands (``end_used`` records which).
+above home for the operator (its landing is counted too: the battery must bring the
+vehicle down); ``rtl`` lets the autopilot fly home in a straight line, which can cross a
+no-fly zone, so it is used only when that straight line passes the gate, and otherwise the
+sortie flies the safe leg and lands (``end_used`` records which).
 """
 
 from __future__ import annotations
@@ -28,8 +32,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from chaosmission.errors import PlanningError, SafetyViolation
+from chaosmission.flight_model import FlightModel, SortieTime
 from chaosmission.grid import Grid
-from chaosmission.metrics import covered_cells, cumulative_length, path_length, sample_polyline
+from chaosmission.metrics import (
+    covered_cells,
+    cumulative_length,
+    cumulative_time,
+    path_length,
+    sample_polyline,
+)
 from chaosmission.mission import MissionSettings, count_items
 from chaosmission.pipeline import Plan
 from chaosmission.routing import Point, Router
@@ -39,16 +50,8 @@ from chaosmission.safety import GateResult
 # - 500 items: PX4's default mission storage (ArduPilot on a 16 KiB board holds ~650).
 # - 20 min: a survey quadcopter hovers 25-30 min on one battery; operators land with
 #   20-30 % left for wind, a go-around and battery ageing.
-# - climb 2.5 m/s, descent 1.0 m/s: PX4 climbs at up to 3 m/s and ArduPilot at 2.5 m/s by
-#   default; both descend at 1-1.5 m/s and slow to 0.5-0.7 m/s for the last metres of a
-#   landing, so 1 m/s is a fair mean for the whole descent.
 DEFAULT_MAX_ITEMS = 500
 DEFAULT_ENDURANCE_MIN = 20.0
-CLIMB_RATE_M_S = 2.5
-DESCENT_RATE_M_S = 1.0
-# RTL first climbs to the return altitude when below it: PX4's RTL_RETURN_ALT defaults to
-# 60 m, ArduPilot Copter's RTL_ALT to 15 m.
-RTL_RETURN_ALT_M = {"px4": 60.0, "ardupilot": 15.0}
 # Coverage is measured on pieces of path at most this long (m), a few at a time, each on
 # its own small window of cells.
 COVERAGE_PIECE_M = 20.0
@@ -98,12 +101,17 @@ class Sortie:
     waypoints: tuple[tuple[float, float], ...]
     items: int
     length_m: float
-    flight_time_s: float
+    time: SortieTime
     end_action: str
     end_used: str
     coverage_added: float
     coverage_after: float
     gate: GateResult
+
+    @property
+    def flight_time_s(self) -> float:
+        """Modelled seconds from arming to disarming."""
+        return self.time.total_s
 
 
 @dataclass(frozen=True)
@@ -137,22 +145,15 @@ class Patrol:
         return [s.coverage_after for s in self.sorties]
 
 
-def flight_time_s(length_m: float, settings: MissionSettings, end_used: str = "land") -> float:
-    """Cruise time at the set speed plus the climb to and descent from the highest altitude.
-
-    That is the mission altitude, or for an RTL ending the firmware's return altitude when
-    it is higher (RTL climbs there before flying home).
-    """
-    top = settings.altitude_m
-    if end_used == "rtl":
-        top = max(top, RTL_RETURN_ALT_M[settings.firmware])
-    return length_m / settings.speed_m_s + top / CLIMB_RATE_M_S + top / DESCENT_RATE_M_S
-
-
 def plan_sorties(plan: Plan, limits: SortieLimits | None = None,
                  settings: MissionSettings | None = None) -> Patrol:
     """Split ``plan.path`` into sorties within ``limits``, flown as ``settings`` say."""
     return _Splitter(plan, limits or SortieLimits(), settings or MissionSettings()).run()
+
+
+def flight_model(settings: MissionSettings) -> FlightModel:
+    """The flight model a sortie flown as ``settings`` say is timed with."""
+    return FlightModel(settings.firmware, settings.speed_m_s)
 
 
 class _Splitter:
@@ -175,6 +176,8 @@ class _Splitter:
             self.home_region = int(plan.path.region[0])
         self.home_gap = np.hypot(uv[:, 0] - self.home[0], uv[:, 1] - self.home[1])
         self.max_time_s = limits.endurance_min * 60.0
+        self.model = flight_model(settings)
+        self.path_time = cumulative_time(uv, self.model)
         self.fixed_items = count_items(0, settings)
         self._legs: dict[int, list[Point]] = {}
         self.covered = np.zeros(plan.grid.shape, dtype=bool)
@@ -210,45 +213,53 @@ class _Splitter:
             return math.inf
         return self.limits.budget_km * 1000.0 - flown_m
 
-    def _length_limit(self, budget_left: float) -> float:
-        """The longest sortie the battery and the remaining budget allow."""
-        takeoff_landing = flight_time_s(0.0, self.settings)
-        return min((self.max_time_s - takeoff_landing) * self.settings.speed_m_s, budget_left)
+    def _seconds(self, polyline: list[Point], end_used: str) -> float:
+        """Modelled arming-to-disarming time of a sortie over ``polyline`` (home first)."""
+        return self.model.sortie_time(np.array(polyline, float), self.settings.altitude_m,
+                                      end_used).total_s
 
     def _longest_run(self, start: int, budget_left: float, first: bool) -> int | None:
         """The last path index of the longest run from ``start`` that fits; None: budget."""
         out = self._leg_out(start)
-        out_m = path_length([self.home, *out, tuple(self.uv[start])])
-        limit_m = self._length_limit(budget_left)
+        head = [self.home, *out, tuple(self.uv[start])]
+        out_m = path_length(head)
         ends = np.arange(start, len(self.uv))
         run_m = self.cumulative[ends] - self.cumulative[start]
         bound_m = out_m + run_m + self.home_gap[ends]
+        altitude = self.settings.altitude_m
+        bound_s = (self.model.takeoff_s(altitude) + self.model.landing_s(altitude)
+                   + self.path_time[ends] - self.path_time[start]
+                   + (out_m + self.home_gap[ends]) / self.model.cruise_m_s)
         bound_items = self.fixed_items + self._waypoint_count(len(out) + 1 + ends - start)
-        fits = (bound_m <= limit_m) & (bound_items <= self.limits.max_items)
+        fits = ((bound_m <= budget_left) & (bound_s <= self.max_time_s)
+                & (bound_items <= self.limits.max_items))
         for last in ends[fits][::-1]:
-            if (self._sortie_length(out_m, start, int(last)) <= limit_m
+            polyline = self._polyline(out, start, int(last))
+            if (path_length(polyline) <= budget_left
+                    and self._seconds(polyline, "land") <= self.max_time_s
                     and self._sortie_items(out, start, int(last)) <= self.limits.max_items):
                 return int(last)
-        return self._refuse(start, out_m, out, limit_m, budget_left, first)
+        return self._refuse(start, out, budget_left, first)
 
-    def _refuse(self, start: int, out_m: float, out: list[Point], limit_m: float,
-                budget_left: float, first: bool) -> None:
+    def _refuse(self, start: int, out: list[Point], budget_left: float, first: bool) -> None:
         """Explain why not even one waypoint fits (or stop at the budget, not at the first)."""
         region = int(self.plan.path.region[start])
-        round_trip_m = self._sortie_length(out_m, start, start)
-        if round_trip_m > limit_m and limit_m == budget_left:
+        round_trip = self._polyline(out, start, start)
+        round_trip_m = path_length(round_trip)
+        if round_trip_m > budget_left:
             if not first:
                 return None
             raise SortieError(
                 f"budget {self.limits.budget_km:g} km is less than the first sortie's "
                 f"{round_trip_m / 1000:.2f} km round trip to sub-region {region}"
             )
-        if round_trip_m > limit_m:
+        round_trip_s = self._seconds(round_trip, "land")
+        if round_trip_s > self.max_time_s:
             raise SortieError(
                 f"sub-region {region} (path waypoint {start}) is {round_trip_m / 1000:.2f} km "
-                f"from home and back by the safe legs; {self.limits.endurance_min:g} min at "
-                f"{self.settings.speed_m_s:g} m/s allows {limit_m / 1000:.2f} km after take-off "
-                "and landing"
+                f"from home and back by the safe legs, {round_trip_s / 60:.1f} min with take-off "
+                f"and landing at {self.settings.speed_m_s:g} m/s as {self.settings.firmware} "
+                f"flies it; --endurance-min is {self.limits.endurance_min:g}"
             )
         raise SortieError(
             f"sub-region {region} (path waypoint {start}): the safe legs there and back need "
@@ -261,10 +272,10 @@ class _Splitter:
         back = self.leg_home(start)
         return back[-2::-1] if len(back) > 1 else []
 
-    def _sortie_length(self, out_m: float, start: int, last: int) -> float:
-        run_m = self.cumulative[last] - self.cumulative[start]
-        point = tuple(self.uv[last])
-        return out_m + run_m + path_length([point, *self.leg_home(last)])
+    def _polyline(self, out: list[Point], start: int, last: int) -> list[Point]:
+        """Home, the safe leg out, the run ``start``..``last`` and the safe leg home."""
+        run = [(float(u), float(v)) for u, v in self.uv[start:last + 1]]
+        return [self.home, *out, *run, *self.leg_home(last)]
 
     def _waypoint_count(self, polyline_points: int | np.ndarray) -> np.ndarray:
         """Waypoint items of a polyline: take-off is at its first point (home), and land or
@@ -297,18 +308,17 @@ class _Splitter:
         waypoints = tuple((float(lat), float(lon)) for lon, lat in inner)
         length = path_length(polyline)
         added, after = self._cover(uv)
+        time = self.model.sortie_time(uv, self.settings.altitude_m, end_used)
         return Sortie(index, uv, xy, lonlat, slice(len(head), len(head) + len(run)), start,
                       last, waypoints, count_items(len(waypoints), self.settings), length,
-                      flight_time_s(length, self.settings, end_used), self.settings.end, end_used,
-                      added, after, gate)
+                      time, self.settings.end, end_used, added, after, gate)
 
     def _rtl_fits(self, head: list[Point], run: list[Point]) -> bool:
         """Whether RTL may end this sortie: its straight line home passes the gate, and the
-        climb to the return altitude still fits the battery (the run was chosen to fit with
-        the longer safe leg and a landing at the mission altitude).
+        RTL (climb to the return altitude, flight home at the RTL speed, landing) still fits
+        the battery (the run was chosen to fit with the safe leg and a landing).
         """
-        length = path_length([*head, *run, self.home])
-        return (flight_time_s(length, self.settings, "rtl") <= self.max_time_s
+        return (self._seconds([*head, *run, self.home], "rtl") <= self.max_time_s
                 and self._straight_home_safe(run[-1]))
 
     def _straight_home_safe(self, point: Point) -> bool:

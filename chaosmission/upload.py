@@ -45,6 +45,7 @@ from mavsdk.asyncio.plugins.mission_raw import (
     MissionRawError,
     MissionRawResult,
 )
+from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
 from mavsdk.asyncio.system import System
 from pymavlink import mavutil
 
@@ -79,12 +80,60 @@ ALTITUDE_TOLERANCE_M = 0.01
 ACK_GRACE_S = 0.3
 
 #: In MISSION_ITEM_INT, x/y are always degrees x 1e7, so the deprecated *_INT frames mean the
-#: same as the plain ones, and PX4 answers a download with whichever it prefers.
+#: same as the plain ones. PX4 answers a download in its "int mode" with the *_INT frames
+#: (PX4 v1.15 src/modules/mavlink/mavlink_mission.cpp, format_mavlink_mission_item(): fence
+#: and rally items too), and its ``current`` flag marks the mission's current seq in every
+#: list (send_mission_item(): ``wp.current = (_current_seq == seq)``), which read-back never
+#: compares.
 _FRAME_CANON = {
     MAV.MAV_FRAME_GLOBAL_INT: MAV.MAV_FRAME_GLOBAL,
     MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: MAV.MAV_FRAME_GLOBAL_TERRAIN_ALT,
 }
+
+#: Commands ArduPilot stores with a location, and so with a frame. Every other command comes
+#: back with frame 0 (MAV_FRAME_GLOBAL) whatever was sent: AP_Mission::mission_cmd_to_mavlink_int()
+#: zero-initialises the packet and sets the frame only ``if (stored_in_location(cmd.id))``
+#: (ArduPilot libraries/AP_Mission/AP_Mission.cpp, AP_Mission::stored_in_location()).
+ARDUPILOT_LOCATION_COMMANDS = frozenset({
+    MAV.MAV_CMD_NAV_WAYPOINT, MAV.MAV_CMD_NAV_LOITER_UNLIM, MAV.MAV_CMD_NAV_LOITER_TURNS,
+    MAV.MAV_CMD_NAV_LOITER_TIME, MAV.MAV_CMD_NAV_LAND, MAV.MAV_CMD_NAV_TAKEOFF,
+    MAV.MAV_CMD_NAV_CONTINUE_AND_CHANGE_ALT, MAV.MAV_CMD_NAV_LOITER_TO_ALT,
+    MAV.MAV_CMD_NAV_SPLINE_WAYPOINT, MAV.MAV_CMD_NAV_GUIDED_ENABLE, MAV.MAV_CMD_DO_SET_HOME,
+    MAV.MAV_CMD_DO_RETURN_PATH_START, MAV.MAV_CMD_DO_LAND_START, MAV.MAV_CMD_DO_GO_AROUND,
+    MAV.MAV_CMD_DO_SET_ROI_LOCATION, MAV.MAV_CMD_DO_SET_ROI, MAV.MAV_CMD_NAV_VTOL_TAKEOFF,
+    MAV.MAV_CMD_NAV_VTOL_LAND, MAV.MAV_CMD_NAV_PAYLOAD_PLACE,
+    MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+    MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, MAV.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
+    MAV.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, MAV.MAV_CMD_NAV_FENCE_RETURN_POINT,
+    MAV.MAV_CMD_NAV_RALLY_POINT,
+})
+
+
+def stored_as(item: MissionItem, firmware: str) -> MissionItem:
+    """The item as ``firmware`` legitimately hands it back on download.
+
+    Only fields a firmware is documented (in its source) to rewrite change here, and never
+    latitude, longitude or altitude:
+
+    * both: a deprecated *_INT frame is its plain twin (see ``_FRAME_CANON``);
+    * ArduPilot: an item without a stored location comes back in frame 0 (see
+      ``ARDUPILOT_LOCATION_COMMANDS``), and NAV_LAND keeps only the sign of param4 (the
+      yaw direction of Plane's deep-stall landing), returned as -1 or 1:
+      AP_Mission::mavlink_int_to_mission_cmd() stores ``loiter_ccw = is_negative(param4)``
+      unless param4 is NaN, and mission_cmd_to_mavlink_int() sends back
+      ``loiter_ccw ? -1 : 1``.
+    """
+    frame = _FRAME_CANON.get(item.frame, item.frame)
+    if firmware != "ardupilot":
+        return replace(item, frame=frame)
+    if item.command not in ARDUPILOT_LOCATION_COMMANDS:
+        frame = MAV.MAV_FRAME_GLOBAL
+    param4 = item.param4
+    if item.command == MAV.MAV_CMD_NAV_LAND:
+        param4 = -1.0 if param4 < 0 else 1.0  # NaN compares False: not negative
+    return replace(item, frame=frame, param4=param4)
+
 
 _FIRMWARE_OF_AUTOPILOT = {Autopilot.PX4: "px4", Autopilot.ARDUPILOT: "ardupilot"}
 
@@ -223,23 +272,28 @@ def _same_altitude(sent: float, got: float) -> bool:
     return abs(float(np.float32(sent)) - got) <= ALTITUDE_TOLERANCE_M + 1e-6
 
 
-def item_difference(sent: MissionItem, got: MissionItem, *, position_is_vehicles: bool) -> str:
+def item_difference(sent: MissionItem, got: MissionItem, firmware: str, *,
+                    position_is_vehicles: bool = False) -> str:
     """Describe the first field in which a read-back item differs from the sent one, or "".
 
+    The sent item is first turned into what ``firmware`` legitimately stores
+    (:func:`stored_as`); every field is then compared exactly as the wire carries it, and
+    the altitude to within ``ALTITUDE_TOLERANCE_M`` (ArduPilot stores centimetres).
     ``position_is_vehicles`` is for ArduPilot's item 0, home: the vehicle writes its own
     home there, so only command and frame must match.
     """
+    expected = stored_as(sent, firmware)
+    got_frame = _FRAME_CANON.get(got.frame, got.frame)
     checks: list[tuple[str, object, object, bool]] = [
         ("command", sent.command, got.command, sent.command == got.command),
-        ("frame", sent.frame, got.frame,
-         _FRAME_CANON.get(sent.frame, sent.frame) == _FRAME_CANON.get(got.frame, got.frame)),
-    ]  # fmt: skip
+        ("frame", sent.frame, got.frame, expected.frame == got_frame),
+    ]
     if not position_is_vehicles:
         checks += [
             ("autocontinue", sent.autocontinue, got.autocontinue,
              sent.autocontinue == got.autocontinue),
             *((name, getattr(sent, name), getattr(got, name),
-               _same_float32(getattr(sent, name), getattr(got, name)))
+               _same_float32(getattr(expected, name), getattr(got, name)))
               for name in ("param1", "param2", "param3", "param4")),
             ("latitude (x, deg x 1e7)", sent.x, got.x, sent.x == got.x),
             ("longitude (y, deg x 1e7)", sent.y, got.y, sent.y == got.y),
@@ -262,7 +316,8 @@ def compare_readback(
         )
     home_slot = firmware == "ardupilot" and stage.mission_type == MAV.MAV_MISSION_TYPE_MISSION
     for index, (sent, got) in enumerate(zip(stage.items, received, strict=True)):
-        difference = item_difference(sent, got, position_is_vehicles=home_slot and index == 0)
+        difference = item_difference(sent, got, firmware,
+                                     position_is_vehicles=home_slot and index == 0)
         if difference:
             raise ReadbackMismatch(
                 f"read-back from {url}: {stage.noun} item {index} differs: {difference}; "
@@ -428,6 +483,68 @@ class VehicleSession:
         self._direct = MavlinkDirectAsync(system)
         self.watch: LinkWatch | None = None
         self._in_flight: set[asyncio.Future[tuple[object, ...]]] = set()
+
+    async def read_parameters(self, names: Sequence[str]) -> dict[str, float]:
+        """The vehicle's values of ``names`` (those it has), through mavsdk's Param plugin.
+
+        ArduPilot and PX4 type their parameters (float or integer), and mavsdk refuses the
+        wrong type, so a float read that comes back WRONG_TYPE is read again as an integer.
+        A parameter the vehicle does not have is left out; one it does not answer is a
+        :class:`LinkTimeout`, since the check cannot be made then.
+        """
+        plugin = ParamAsync(self.system)
+        try:
+            values: dict[str, float] = {}
+            for name in names:
+                try:
+                    values[name] = await self._get_parameter(plugin, name)
+                except ParamError as exc:
+                    if exc.result != ParamResult.DOES_NOT_EXIST:
+                        raise self._parameter_error(name, "reading", exc) from None
+            return values
+        finally:
+            plugin.destroy()
+
+    async def set_parameter(self, name: str, value: float) -> float:
+        """Set ``name`` to ``value`` in the vehicle's own type, and return what it reads back."""
+        plugin = ParamAsync(self.system)
+        try:
+            try:
+                if await self._is_integer(plugin, name):
+                    await plugin.set_param_int(name, int(round(value)))
+                else:
+                    await plugin.set_param_float(name, float(value))
+                return await self._get_parameter(plugin, name)
+            except ParamError as exc:
+                raise self._parameter_error(name, "setting", exc) from None
+        finally:
+            plugin.destroy()
+
+    @staticmethod
+    async def _get_parameter(plugin: ParamAsync, name: str) -> float:
+        try:
+            return float(await plugin.get_param_float(name))
+        except ParamError as exc:
+            if exc.result != ParamResult.WRONG_TYPE:
+                raise
+        return float(await plugin.get_param_int(name))
+
+    @staticmethod
+    async def _is_integer(plugin: ParamAsync, name: str) -> bool:
+        try:
+            await plugin.get_param_float(name)
+        except ParamError as exc:
+            if exc.result == ParamResult.WRONG_TYPE:
+                return True
+            raise
+        return False
+
+    def _parameter_error(self, name: str, doing: str, exc: ParamError) -> VehicleLinkError:
+        return LinkTimeout(
+            f"the vehicle at {self.settings.url} did not answer {doing} parameter {name} "
+            f"({exc.result.name}); check the link, or upload with --no-param-check to skip "
+            "the parameter check"
+        )
 
     async def start_watch(self) -> None:
         """Start listening to the vehicle's own mission messages and heartbeats."""

@@ -89,6 +89,7 @@ class VehicleConfig:
     runs simulated time that many times faster than wall-clock time. ``item_timeout_s`` is
     how long an upload waits for a requested item before asking again (the spec's 250 ms;
     it grows on a link measured to be slower). Keep it below the uploader's own timeout.
+    ``params`` overrides the flavour's default parameter values (firmware units).
     """
 
     url: str = DEFAULT_URL
@@ -109,6 +110,7 @@ class VehicleConfig:
     log_path: str | None = None
     track_path: str | None = None
     faults: FaultConfig = field(default_factory=FaultConfig)
+    params: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "flavour", Flavour(self.flavour))

@@ -6,6 +6,13 @@ item expands into goals and is "reached" when its last goal completes. Every adv
 consumes the whole time step, across as many goals as fit, so a high time factor changes
 only how often the track is sampled, never the path flown: leg end points are always
 track vertices, and the geofence is checked on each flown segment.
+
+A mission is flown on the firmware's clock: each leg, the take-off, the landing and an RTL
+last as long as :mod:`chaosmission.flight_model` says the real autopilot takes for them
+(the model PX4 and ArduPilot SITL confirm; README "Flight time"), at a constant speed
+along the straight leg. So a flight on the mock takes as long as one on the real
+firmware, while its track stays the planned line (the real vehicles stray up to the
+tracking allowance from it at corners, which the mock does not imitate).
 """
 
 from __future__ import annotations
@@ -18,7 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from chaosmission.flight_model import FlightModel
 from chaosmission.items import MissionItem
+from chaosmission.mission import POSITIONAL_COMMANDS, is_ardupilot_home
 from chaosmission.projection import LocalFrame
 from sitl_mock.config import FenceAction, Flavour, MissionEnd, VehicleConfig
 from sitl_mock.fence import Geofence
@@ -81,7 +90,11 @@ class Body:
 
 @dataclass
 class Goal:
-    """A straight leg to (x, y, alt), a wait of ``seconds``, or (both None) hold forever."""
+    """A straight leg to (x, y, alt), a wait of ``seconds``, or (both None) hold forever.
+
+    A leg with ``duration_s`` takes that long (the firmware's time for it), else it is
+    flown at the body's speed and climb rate.
+    """
 
     x: float | None = None
     y: float | None = None
@@ -89,6 +102,7 @@ class Goal:
     seconds: float | None = None
     on_done: Callable[[], None] | None = None
     label: str = ""
+    duration_s: float | None = None
 
     def advance(self, body: Body, dt: float) -> float | None:
         """Move ``body`` for up to ``dt`` s; the unused time once done, else None."""
@@ -108,6 +122,9 @@ class Goal:
         assert self.x is not None and self.y is not None and self.alt is not None
         dx, dy, dz = self.x - body.x, self.y - body.y, self.alt - body.alt
         needed = max(math.hypot(dx, dy) / body.speed, abs(dz) / body.climb_rate)
+        if self.duration_s is not None:
+            needed = max(self.duration_s, EPSILON_S)
+            self.duration_s -= min(dt, self.duration_s)
         if needed <= dt:
             body.x, body.y, body.alt = self.x, self.y, self.alt
             body.vx = body.vy = body.vz = 0.0
@@ -137,6 +154,7 @@ class Flight:
     config: VehicleConfig
     mission: Callable[[], list[MissionItem]]
     events: FlightEvents
+    parameters: Callable[[], dict[str, float]] = dict
     frame: LocalFrame = field(init=False)
     body: Body = field(init=False)
     takeoff_altitude: float = field(init=False)
@@ -153,6 +171,7 @@ class Flight:
     _fence: Geofence | None = None
     _outside_fence: bool = False
     _item_active: bool = False
+    _clock: MissionClock | None = None
 
     def __post_init__(self) -> None:
         lat, lon, _alt = self.config.home
@@ -312,6 +331,7 @@ class Flight:
             self.in_air = True
             self._goals.append(Goal(self.body.x, self.body.y, self.takeoff_altitude,
                                     label="implicit takeoff"))
+        self._clock = MissionClock.of(self, items[self.current_seq:])
         self.events.log("MISSION", f"mission started at item {self.current_seq}")
 
     def _next_item_goals(self) -> bool:
@@ -347,7 +367,8 @@ class Flight:
             goals = self._takeoff_item_goals(item)
         else:
             x, y = self.local(item)
-            goals = [Goal(x, y, self.relative_alt(item), label=f"item {item.seq}")]
+            goals = [Goal(x, y, self.relative_alt(item), label=f"item {item.seq}",
+                          duration_s=self._leg_s(item))]
             if command == MAV.MAV_CMD_NAV_LOITER_UNLIM:
                 goals[-1].on_done = lambda: self._item_reached(item)
                 return [*goals, Goal(label=f"item {item.seq} hold")]
@@ -360,20 +381,24 @@ class Flight:
         """Climb vertically; then fly to the item's position if it has one."""
         self.in_air = True
         alt = self.relative_alt(item)
-        goals = [Goal(self.body.x, self.body.y, alt, label=f"item {item.seq} climb")]
+        climb_s = None if self._clock is None else self._clock.model.takeoff_s(alt - self.body.alt)
+        goals = [Goal(self.body.x, self.body.y, alt, label=f"item {item.seq} climb",
+                      duration_s=climb_s)]
         if item.x or item.y:
             x, y = self.local(item)
-            goals.append(Goal(x, y, alt, label=f"item {item.seq} position"))
+            goals.append(Goal(x, y, alt, label=f"item {item.seq} position",
+                              duration_s=self._leg_s(item)))
         return goals
 
     def _landing_item_goals(self, item: MissionItem) -> list[Goal]:
         """RTL or LAND: reached on touchdown, then disarm."""
         if item.command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            goals = self._rtl_goals()
+            goals = self._rtl_goals(timed=True)
         else:
             x, y = self.local(item)
-            goals = [Goal(x, y, self.body.alt, label=f"item {item.seq} approach")]
-            goals += self._landing_goals(x, y)
+            goals = [Goal(x, y, self.body.alt, label=f"item {item.seq} approach",
+                          duration_s=self._leg_s(item))]
+            goals += self._landing_goals(x, y, timed=True)
 
         def reached_on_ground() -> None:
             self._item_reached(item)
@@ -408,16 +433,36 @@ class Flight:
 
     # -- goals for the fixed manoeuvres ------------------------------------------------
 
-    def _landing_goals(self, x: float, y: float) -> list[Goal]:
-        return [Goal(x, y, 0.0, label="descent", on_done=self._touchdown)]
+    def _leg_s(self, item: MissionItem) -> float | None:
+        """How long the firmware takes for the leg ending at ``item`` (None: no clock)."""
+        return None if self._clock is None else self._clock.leg_s.get(item.seq)
 
-    def _rtl_goals(self) -> list[Goal]:
+    def _landing_goals(self, x: float, y: float, timed: bool = False,
+                       altitude: float | None = None) -> list[Goal]:
+        """Descend to the ground at (x, y); ``timed`` on the firmware's clock (from
+        ``altitude``, default the current one)."""
+        duration = None
+        if timed and self._clock is not None:
+            top = self.body.alt if altitude is None else altitude
+            duration = self._clock.model.landing_s(top)
+        return [Goal(x, y, 0.0, label="descent", on_done=self._touchdown, duration_s=duration)]
+
+    def _rtl_goals(self, timed: bool = False) -> list[Goal]:
+        """Climb to the RTL altitude if lower, fly home, land; ``timed`` as the firmware's
+        RTL: the climb at its climb rate, home at its RTL speed, its descent and landing."""
         cruise = max(self.body.alt, self.rtl_altitude)
+        climb_s = home_s = None
+        if timed and self._clock is not None:
+            model, rise = self._clock.model, cruise - self.body.alt
+            distance = math.hypot(self.body.x, self.body.y)
+            whole = model.rtl_s(distance, self.body.alt)
+            climb_s = rise / model.climb_rate_m_s if rise > 0 else None
+            home_s = whole - (climb_s or 0.0) - model.landing_s(cruise)
         goals = [
-            Goal(self.body.x, self.body.y, cruise, label="rtl climb"),
-            Goal(0.0, 0.0, cruise, label="rtl return"),
+            Goal(self.body.x, self.body.y, cruise, label="rtl climb", duration_s=climb_s),
+            Goal(0.0, 0.0, cruise, label="rtl return", duration_s=home_s),
         ]
-        return goals + self._landing_goals(0.0, 0.0)
+        return goals + self._landing_goals(0.0, 0.0, timed, cruise)
 
     def _after_takeoff(self) -> None:
         self.events.log("FLIGHT", f"takeoff complete at {self.body.alt:.1f} m")
@@ -504,3 +549,34 @@ class Flight:
             if self.config.fence_action is FenceAction.RTL and not returning:
                 self.return_to_launch()
         self._outside_fence = self._fence.first_violation(end, end) is not None
+
+
+@dataclass(frozen=True)
+class MissionClock:
+    """The firmware's time for each leg of the mission being flown, by the item it ends at,
+    and the flight model that gave them (the vehicle's own parameters, the mission's speed)."""
+
+    model: FlightModel
+    leg_s: dict[int, float]
+
+    @classmethod
+    def of(cls, flight: Flight, items: list[MissionItem]) -> MissionClock:
+        """Time the mission's remaining ``items`` from where the vehicle is."""
+        speeds = [i.param2 for i in items if i.command == MAV.MAV_CMD_DO_CHANGE_SPEED
+                  and i.param2 > 0]
+        model = FlightModel(flight.config.flavour.value, speeds[0] if speeds else
+                            flight.body.speed, flight.parameters())
+        points: list[tuple[float, float]] = [(flight.body.x, flight.body.y)]
+        legs_to: list[int] = []
+        for item in items:
+            if item.command == MAV.MAV_CMD_NAV_TAKEOFF and not (item.x or item.y):
+                continue
+            if item.command in POSITIONAL_COMMANDS and not is_ardupilot_home(item):
+                points.append(flight.local(item))
+                legs_to.append(item.seq)
+        end = {MAV.MAV_CMD_NAV_LAND: "land", MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl"}.get(
+            items[-1].command if items else -1, "loiter")
+        if end == "rtl":
+            points.append((0.0, 0.0))
+        legs = model.sortie_legs(np.array(points, float), end)
+        return cls(model, dict(zip(legs_to, map(float, legs), strict=False)))

@@ -10,7 +10,9 @@ accepted and answered with MISSION_ITEM_INT, as the spec asks of INT-capable sys
 The two flavours store missions as their real counterparts do: PX4 swaps an upload in
 only when it is complete; ArduPilot keeps home as MISSION item 0 (overwriting whatever
 arrives at seq 0) and truncates its mission the moment a MISSION_COUNT arrives, so a
-failed upload leaves the items received so far.
+failed upload leaves the items received so far. On download each hands items back as its
+firmware does (:func:`as_downloaded`): PX4 in the ``*_INT`` frames, ArduPilot with frame 0
+for every item it stores without a location and NAV_LAND's param4 reduced to its sign.
 """
 
 from __future__ import annotations
@@ -97,6 +99,33 @@ def item_int_message(item: MissionItem, target: tuple[int, int], mission_type: i
         item.autocontinue, item.param1, item.param2, item.param3, item.param4,
         item.x, item.y, item.z, mission_type,
     )
+
+
+# The commands ArduPilot's AP_Mission::stored_in_location() lists, among those the mock
+# accepts (libraries/AP_Mission/AP_Mission.cpp).
+ARDUPILOT_LOCATED = POSITIONAL_MISSION_COMMANDS | FENCE_COMMANDS | RALLY_COMMANDS
+PX4_INT_FRAMES = {
+    MAV.MAV_FRAME_GLOBAL: MAV.MAV_FRAME_GLOBAL_INT,
+    MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT: MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+}
+
+
+def as_downloaded(item: MissionItem, flavour: Flavour) -> MissionItem:
+    """The stored ``item`` as the flavour's firmware sends it in a download.
+
+    PX4 (src/modules/mavlink/mavlink_mission.cpp, format_mavlink_mission_item()) answers in
+    "int mode" with the ``*_INT`` frames for everything with a position. ArduPilot
+    (AP_Mission::mission_cmd_to_mavlink_int()) starts from a zeroed packet and sets the
+    frame only for commands stored with a location, and keeps only NAV_LAND param4's sign
+    (``loiter_ccw``), sent back as -1 or 1.
+    """
+    if flavour is Flavour.PX4:
+        return replace(item, frame=PX4_INT_FRAMES.get(item.frame, item.frame))
+    frame = item.frame if item.command in ARDUPILOT_LOCATED else MAV.MAV_FRAME_GLOBAL
+    param4 = item.param4
+    if item.command == MAV.MAV_CMD_NAV_LAND:
+        param4 = -1.0 if not math.isnan(param4) and param4 < 0 else 1.0
+    return replace(item, frame=frame, param4=param4)
 
 
 def item_from_message(msg: Any) -> MissionItem:
@@ -484,7 +513,7 @@ class MissionServer:
         if not 0 <= msg.seq < len(stored):
             self._ack(partner, msg.mission_type, MAV.MAV_MISSION_INVALID_SEQUENCE)
             return
-        item = stored[msg.seq]
+        item = as_downloaded(stored[msg.seq], self.flavour)
         current = int(
             msg.mission_type == MAV.MAV_MISSION_TYPE_MISSION and msg.seq == self._current_seq()
         )

@@ -1,34 +1,52 @@
-"""A handful of parameters, answered the way the flavour's ground stations expect.
+"""The parameters a ground station reads, answered the way the flavour's ground stations expect.
 
-Ground stations read a few parameters before flying (mavsdk reads the takeoff altitude,
-for instance). The table holds only what the flight model uses, as REAL32 values so that
-the PX4 byte-wise and ArduPilot C-cast encodings agree; unknown names get no answer,
-as on the real autopilots.
+Ground stations read parameters before flying (mavsdk reads the takeoff altitude;
+``chaosmission upload`` checks fences, speed limits, the acceptance radius and the
+flight-time model's parameters). The table holds the firmware's defaults for every
+parameter chaosmission reads (:data:`chaosmission.flight_model.FIRMWARE_PARAMETERS` and the
+pre-flight check's), plus the three the mock's own flight uses, all as REAL32 values so that
+the PX4 byte-wise and ArduPilot C-cast encodings agree. ``VehicleConfig.params`` overrides
+defaults; PARAM_SET changes a value (and the flight's clock uses it); unknown names get no
+answer, as on the real autopilots.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-from sitl_mock.config import Flavour, VehicleConfig
+from chaosmission.flight_model import FIRMWARE_PARAMETERS
+from chaosmission.preflight import checked_parameters
+from sitl_mock.config import Flavour, SimulatorError, VehicleConfig
 from sitl_mock.link import MAV
 
-# name -> (scale from SI unit to the parameter's unit, what it sets)
-PX4_PARAMS = {"MIS_TAKEOFF_ALT": 1.0, "MPC_XY_CRUISE": 1.0, "RTL_RETURN_ALT": 1.0}
-ARDUPILOT_PARAMS = {"PILOT_TKOFF_ALT": 100.0, "WPNAV_SPEED": 100.0, "RTL_ALT": 100.0}
+# name -> scale from SI unit to the parameter's unit, for what the mock's flight reads:
+# take-off altitude, cruise speed, RTL altitude.
+PX4_FLIGHT = {"MIS_TAKEOFF_ALT": 1.0, "MPC_XY_CRUISE": 1.0, "RTL_RETURN_ALT": 1.0}
+ARDUPILOT_FLIGHT = {"PILOT_TKOFF_ALT": 100.0, "WPNAV_SPEED": 100.0, "RTL_ALT": 100.0}
+EXTRA_DEFAULTS = {"GF_PREDICT": 0.0}
 
 
 class ParameterTable:
-    """Takeoff altitude, cruise speed and RTL altitude under the flavour's names."""
+    """The flavour's parameters: firmware defaults, the config's flight values, overrides."""
 
     def __init__(self, config: VehicleConfig) -> None:
-        self._scales = PX4_PARAMS if config.flavour is Flavour.PX4 else ARDUPILOT_PARAMS
-        names = list(self._scales)
+        firmware = config.flavour.value
+        self._scales = PX4_FLIGHT if config.flavour is Flavour.PX4 else ARDUPILOT_FLIGHT
+        table = FIRMWARE_PARAMETERS[firmware]
+        self._values = {name: table[name].default if name in table else EXTRA_DEFAULTS[name]
+                        for name in checked_parameters(firmware)}
+        self._takeoff, self._cruise, self._rtl = self._scales
         si_values = (config.takeoff_altitude, config.speed, config.rtl_altitude)
-        self._values = {
-            name: value * self._scales[name] for name, value in zip(names, si_values, strict=True)
-        }
-        self._takeoff, self._cruise, self._rtl = names
+        for name, value in zip(self._scales, si_values, strict=True):
+            self._values[name] = value * self._scales[name]
+        unknown = sorted(set(config.params) - set(self._values))
+        if unknown:
+            raise SimulatorError(f"parameter {unknown[0]} is not one the {firmware} mock has")
+        self._values.update({name: float(value) for name, value in config.params.items()})
+
+    def values(self) -> dict[str, float]:
+        """Every parameter in the firmware's own units."""
+        return dict(self._values)
 
     def takeoff_altitude(self) -> float:
         """Takeoff altitude above home in metres."""

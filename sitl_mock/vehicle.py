@@ -111,6 +111,7 @@ class MockVehicle:
 
     def __init__(self, config: VehicleConfig | None = None) -> None:
         self.config = config or VehicleConfig()
+        self._params = ParameterTable(self.config)  # refuses unknown names before any socket
         address = checked_address(self.config.url, self.config.allow_remote)
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -126,6 +127,7 @@ class MockVehicle:
         self._flight = Flight(
             self.config,
             mission=lambda: self._missions.items(MAV.MAV_MISSION_TYPE_MISSION),
+            parameters=self._params.values,
             events=FlightEvents(
                 item_reached=self._send_item_reached,
                 current_changed=lambda _seq: self._send_now("MISSION_CURRENT"),
@@ -145,10 +147,8 @@ class MockVehicle:
             on_change=self._on_mission_change,
             item_timeout_s=self.config.item_timeout_s,
         )
-        self._params = ParameterTable(self.config)
         self._streams = {name: _Stream(interval) for name, interval in DEFAULT_STREAMS_S.items()}
         self._heartbeat_due = 0.0
-        self._boot = time.monotonic()
 
     # -- lifecycle ---------------------------------------------------------------------
 
@@ -505,7 +505,8 @@ class MockVehicle:
                 self._send_now(name)
 
     def _time_boot_ms(self) -> int:
-        return int((time.monotonic() - self._boot) * 1000) % 2**32
+        """The vehicle's clock: simulated time since boot, as a simulator's autopilot keeps."""
+        return int(self._flight.time_s * 1000) % 2**32
 
     def _build(self, name: str) -> Any:
         return getattr(self, f"_msg_{name.lower()}")()

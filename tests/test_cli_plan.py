@@ -17,7 +17,8 @@ REPORT_KEYS = {"seed", "k", "n1", "loops", "subregions", "safety_zones", "waypoi
 def test_plan_writes_path_geojson_and_report(tmp_path, capsys):
     out = tmp_path / "out"
     code = main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(out), "--seed", "7",
-                 "--fence-margin-m", "0", "--nofly-margin-m", "0", "--method", "paper"])
+                 "--fence-margin-m", "0", "--nofly-margin-m", "0", "--method", "paper",
+                 "--tracking-allowance-m", "0"])
     assert code == 0
     report = json.loads((out / "report.json").read_text())
     assert report.keys() >= REPORT_KEYS

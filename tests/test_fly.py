@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from chaosmission.cli import main
-from chaosmission.commands.fly import FlownTrack, coverage_basis, coverage_line
+from chaosmission.commands.fly import coverage_basis, coverage_line
+from chaosmission.flight import FlightRecord
 from chaosmission.commands.upload import Sortie
 from chaosmission.qgc_plan import read_plan
 from chaosmission.sortie_geojson import sortie_path
@@ -28,11 +29,19 @@ def test_demo_flight_stays_in_the_fence_and_covers_about_what_was_planned(
     argv = ["fly", "--sim", str(FIELD), "--seed", "3", "--time-factor", TIME_FACTOR,
             "--out", str(tmp_path / "plan"), "--quiet"]  # fmt: skip
     assert main(argv) == 0  # a reported position outside the fence would exit 3
-    line = capsys.readouterr().out.strip().splitlines()[-1]
+    flight, line = capsys.readouterr().out.strip().splitlines()[-2:]
     match = re.search(r"coverage flown ([\d.]+)% .* vs planned ([\d.]+)%", line)
     assert match, line
     flown, planned = (float(value) / 100 for value in match.groups())
     assert flown >= planned - 0.05, line
+    # The mock flies on the firmware's clock (the model PX4 SITL confirms), measured from
+    # its own arming to its own disarming; its track keeps margin + tracking allowance.
+    times = re.search(r"flew ([\d.]+) min from arming to disarming \(estimate ([\d.]+) min, "
+                      r"flown/estimate ([\d.]+)\); closest to the fence ([\d.]+) m \(margin "
+                      r"5 m\); to a no-fly zone ([\d.]+) m \(margin 10 m\)", flight)
+    assert times, flight
+    assert 0.97 <= float(times.group(3)) <= 1.03, flight
+    assert float(times.group(4)) >= 5.0 and float(times.group(5)) >= 10.0, flight
 
 
 def test_demo_flies_a_plan_folder_and_reports_what_it_flew(
@@ -64,9 +73,10 @@ def _folder_sortie(tmp_path: Path, field: Path = FIELD, seed: str = "4") -> Sort
     return Sortie(path, 1, 1, read_plan(path))
 
 
-def _planned_track(sortie: Sortie) -> FlownTrack:
+def _planned_track(sortie: Sortie) -> FlightRecord:
     lat, lon = np.array(sortie_path(sortie.bundle)).T
-    return FlownTrack(lat, lon)
+    times = np.arange(len(lat), dtype=float)
+    return FlightRecord(times, lat, lon, np.full(len(lat), 40.0), 0.0, times[-1])
 
 
 def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
@@ -76,9 +86,11 @@ def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
     report = json.loads((sortie.path.parent / "report.json").read_text())
     basis = coverage_basis(sortie)
     assert basis.grid.free_area_m2 == report["free_area_m2"]  # the farm's cells come back exactly
-    line = coverage_line(replace(sortie, count=2), _planned_track(sortie))
+    count = len(report["sorties"])
+    assert count > 1
+    line = coverage_line(replace(sortie, count=count), _planned_track(sortie))
     planned = report["sorties"][0]["coverage_added"]
-    assert f"vs planned {planned:.1%} for sortie 1 of 2 at swath 10 m" in line
+    assert f"vs planned {planned:.1%} for sortie 1 of {count} at swath 10 m" in line
     flown = float(re.search(r"coverage flown ([\d.]+)%", line).group(1)) / 100
     assert abs(flown - planned) < 0.02, line
 
@@ -127,6 +139,7 @@ def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(tmp_path:
     assert main(argv) == 0
     path = folder / "sortie-02.plan"
     sortie = Sortie(path, 1, 1, read_plan(path))  # as `fly DIR/sortie-02.plan` resolves it
-    added = json.loads((folder / "report.json").read_text())["sorties"][1]["coverage_added"]
-    assert f"vs planned {added:.1%} for sortie 2 of 2 at swath 10 m" in coverage_line(
-        sortie, _planned_track(sortie))
+    sorties = json.loads((folder / "report.json").read_text())["sorties"]
+    added = sorties[1]["coverage_added"]
+    assert f"vs planned {added:.1%} for sortie 2 of {len(sorties)} at swath 10 m" in (
+        coverage_line(sortie, _planned_track(sortie)))

@@ -243,7 +243,7 @@ def test_the_flown_orbit_is_rekeyed_and_the_others_step_on():
     policy = GuidedPolicy(grid, 5.0, key_from_seed(9), 4)
     policy.begin((50.0, 50.0))
     draw = Draw(Rect(0, 0, 100, 100), 2.5, pooled=2, steer=False)
-    points, score = policy._draw(draw)
+    points, score, _per_metre = policy._draw(draw)
     stepped = policy.orbits.states.copy()
     best = int(np.argmax(score))
     assert best == 7  # from the second draw: its orbit is 7 % 4 = 3

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chaosmission.coverage import COVERAGE, CoveragePath
+from chaosmission.flight_model import FlightModel
 from chaosmission.grid import rasterize
 from chaosmission.metrics import covered_cells, measure, sample_polyline
 from chaosmission.projection import LocalField
@@ -49,7 +50,7 @@ def test_lawnmower_path_has_ratio_near_one_and_full_coverage():
                    for p in (((0, v), (100, v)) if k % 2 == 0 else ((100, v), (0, v)))], float)
     path = CoveragePath(uv, np.full(len(uv), COVERAGE), np.zeros(len(uv), int),
                         np.zeros(len(uv), int), ())
-    m = measure(grid, path, swath, 8.0)
+    m = measure(grid, path, swath, FlightModel("px4", 8.0))
     assert m.coverage_fraction == 1.0
     assert m.lawnmower_ratio == pytest.approx(1.0 + 90 / 1000, abs=1e-9)
     assert m.evenness_cv < 0.35  # only the turns at both ends visit a cell twice
@@ -64,17 +65,20 @@ def test_samples_include_every_vertex_and_respect_spacing():
 
 
 def test_revisit_intervals_gaps_and_coverage_curve():
-    from chaosmission.metrics import surveillance
+    from chaosmission.metrics import cumulative_time, surveillance
 
     field = LocalField(PAPER_FRAME, shapely.box(0, 0, 20, 20), (), None)
     grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
-    # Along y = 10, up and back along y = 18, down, and along y = 10 again (1 m/s).
+    # Along y = 10, up and back along y = 18, down, and along y = 10 again.
     uv = np.array([[0, 10], [20, 10], [20, 18], [0, 18], [0, 10], [20, 10]], float)
-    s = surveillance(grid, uv, 2.0, 1.0)
-    # Cells on y = 10 are passed by legs 0 and 4, which start 56 m apart; cells near
-    # (0, 10) by legs 0 and 3 (48 m apart). Consecutive legs are one pass.
-    assert s.revisit_max_min == pytest.approx(56 / 60)
-    assert 48 / 60 <= s.revisit_mean_min <= 56 / 60
+    model = FlightModel("px4", 1.0)
+    s = surveillance(grid, uv, 2.0, model)
+    # Cells on y = 10 are passed by legs 0 and 4; cells near (0, 10) by legs 0 and 3.
+    # Consecutive legs are one pass; intervals are the flight model's time between starts.
+    minutes = cumulative_time(uv, model) / 60
+    assert s.revisit_max_min == pytest.approx(minutes[4] - minutes[0])
+    assert minutes[3] - minutes[0] <= s.revisit_mean_min <= minutes[4] - minutes[0]
+    assert minutes[4] > 56 / 60  # slower than 1 m/s along the path: five corners
     # Swath 2 m covers rows 9-10 and 17-18 and columns 0 and 19 between them.
     assert s.largest_gap_m2 == pytest.approx(9 * 20)  # rows 0-8, below the first line
     assert s.coverage_curve[-1] == pytest.approx(covered_cells(grid, uv, 2.0).mean())

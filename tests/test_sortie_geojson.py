@@ -24,20 +24,23 @@ def bundle_for(firmware, end):
 )
 def test_round_trip_gives_flown_path_and_properties(tmp_path, firmware, end, tail):
     bundle = bundle_for(firmware, end)
-    path = write_sortie_geojson(bundle, tmp_path / "sortie_3.geojson", sortie=3, length_m=812.5)
+    path = write_sortie_geojson(bundle, tmp_path / "sortie_3.geojson", sortie=3, length_m=812.5,
+                                flight_time_s=301.26)
     track = read_sortie_geojson(path)
     assert track.positions == (HOME_LATLON, *WAYPOINTS, *tail)
-    assert (track.sortie, track.length_m, track.items) == (3, 812.5, len(bundle.mission))
+    assert (track.sortie, track.length_m, track.flight_time_s, track.items) == (
+        3, 812.5, 301.3, len(bundle.mission))
 
 
 def test_geojson_is_lon_lat_feature_collection(tmp_path):
-    path = write_sortie_geojson(bundle_for("px4", "land"), tmp_path / "s.geojson", 1, 10.0)
+    path = write_sortie_geojson(bundle_for("px4", "land"), tmp_path / "s.geojson", 1, 10.0, 60.0)
     data = json.loads(path.read_text())
     assert data["type"] == "FeatureCollection"
     (feature,) = data["features"]
     assert feature["geometry"]["type"] == "LineString"
     assert feature["geometry"]["coordinates"][1] == [WAYPOINTS[0][1], WAYPOINTS[0][0]]
-    assert feature["properties"] == {"sortie": 1, "length_m": 10.0, "items": 6}
+    assert feature["properties"] == {"sortie": 1, "length_m": 10.0, "flight_time_s": 60.0,
+                                     "items": 6}
 
 
 def test_bad_files_are_one_line_errors(tmp_path):

@@ -9,12 +9,13 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from chaosmission.errors import PlanningError
+from chaosmission.flight_model import FlightModel
 from chaosmission.metrics import covered_cells
 from chaosmission.mission import MissionSettings
 from chaosmission.pipeline import PlanSettings, plan_field
 from chaosmission.projection import LocalField
 from chaosmission.safety import check_path
-from chaosmission.sorties import RTL_RETURN_ALT_M, SortieError, SortieLimits, plan_sorties
+from chaosmission.sorties import SortieError, SortieLimits, plan_sorties
 from tests.conftest import PAPER_FRAME, random_fields
 
 
@@ -65,9 +66,9 @@ def _walled_field() -> LocalField:
 
 def test_rtl_is_only_used_where_the_straight_line_home_is_safe():
     plan = plan_field(_walled_field(), PlanSettings(seed=11, n1=400))
-    patrol = plan_sorties(plan, SortieLimits(max_items=25, endurance_min=10),
+    patrol = plan_sorties(plan, SortieLimits(max_items=12, endurance_min=10),
                           MissionSettings(end="rtl"))
-    _check_patrol(plan, patrol, SortieLimits(max_items=25, endurance_min=10))
+    _check_patrol(plan, patrol, SortieLimits(max_items=12, endurance_min=10))
     wall = plan.local.nofly[0].buffer(plan.settings.nofly_margin_m)
     used = set()
     for sortie in patrol.sorties:
@@ -78,9 +79,12 @@ def test_rtl_is_only_used_where_the_straight_line_home_is_safe():
         used.add(sortie.end_used)
         if sortie.end_used == "rtl":
             np.testing.assert_allclose(sortie.xy[-2], last)
-            # PX4 climbs to its 60 m RTL_RETURN_ALT first, and descends from there.
-            assert sortie.flight_time_s == pytest.approx(
-                sortie.length_m / 8 + RTL_RETURN_ALT_M["px4"] * (1 / 2.5 + 1 / 1.0))
+            # PX4's RTL flies home at MPC_XY_CRUISE (5 m/s), not the mission's 8 m/s, and
+            # descends to RTL_DESCEND_ALT before it lands.
+            model = FlightModel("px4", 8.0)
+            home_m = float(np.hypot(*(sortie.uv[-1] - sortie.uv[-2])))
+            assert sortie.time.landing_s == pytest.approx(model.rtl_s(home_m, 40.0))
+            assert sortie.time.landing_s > model.landing_s(40.0) + home_m / 5.0
     assert used == {"land", "rtl"}
 
 

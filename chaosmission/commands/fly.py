@@ -1,8 +1,10 @@
 """``chaosmission fly --sim``: the demo. Upload a sortie to the mock vehicle, fly it, measure it.
 
-The coverage printed at the end comes from the positions the vehicle itself reported
-(GLOBAL_POSITION_INT through MAVSDK telemetry), not from the plan, so it shows what a
-patrol really achieves once a vehicle flies it; the planned coverage is printed beside it.
+The figures printed at the end come from what the vehicle itself reported
+(GLOBAL_POSITION_INT and its heartbeats, :mod:`chaosmission.flight`), not from the plan, so
+they show what a patrol really achieves once a vehicle flies it: the flown time from arming
+to disarming against the flight model's estimate, the track's closest approach to the fence
+and the no-fly zones against the margins, and the coverage flown against the planned one.
 The flown track is also checked against the sortie's own geofence. Arming a real aircraft
 from a demo command would be reckless, so ``fly`` only runs against the simulator.
 """
@@ -11,18 +13,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import json
 import math
 import sys
 from dataclasses import dataclass
-
-import numpy as np
-import shapely
-from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
-from mavsdk.asyncio.plugins.mission_raw import MissionRawError
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-from tqdm import tqdm
 
 from chaosmission.commands.plan import add_plan_options
 from chaosmission.commands.upload import (
@@ -30,60 +24,28 @@ from chaosmission.commands.upload import (
     Sortie,
     add_link_options,
     check_safe,
+    preflight,
     resolve_sortie,
     sayer,
     summary_line,
     upload_with_bar,
     vehicle_link,
 )
-from chaosmission.errors import FlightFailed, LinkLost, PlanningError, SafetyViolation
+from chaosmission.errors import FlightFailed, PlanningError, SafetyViolation
 from chaosmission.exports import add_mission_options
-from chaosmission.fence import fence_polygons
+from chaosmission.flight import FlightRecord, fly_sortie
 from chaosmission.grid import Grid, rasterize
 from chaosmission.items import MissionBundle
 from chaosmission.metrics import flown_coverage
-from chaosmission.mission import mission_positions
 from chaosmission.pipeline import Plan
+from chaosmission.preflight import bundle_time, mission_facts
 from chaosmission.projection import LocalFrame, project_field
 from chaosmission.safety import bundle_fence_shapes
-from chaosmission.upload import (
-    LinkSettings,
-    UploadReport,
-    VehicleSession,
-    open_vehicle,
-)
+from chaosmission.upload import LinkSettings, UploadReport, open_vehicle
 
 DEFAULT_TIME_FACTOR = 20.0
-#: Slowest ground speed assumed when bounding how long a flight may take (m/s).
-SLOWEST_SPEED_M_S = 2.0
-#: Fixed allowance for take-off, landing and link set-up in the flight bound (simulated s).
+#: Fixed allowance for link set-up and a slow landing in the flight bound (simulated s).
 FLIGHT_ALLOWANCE_S = 120.0
-POSITION_RATE_HZ = 10.0
-
-
-@dataclass(frozen=True)
-class FlownTrack:
-    """The positions the vehicle reported during the flight, in order."""
-
-    lat: np.ndarray
-    lon: np.ndarray
-
-    def outside_fence(self, bundle: MissionBundle) -> tuple[float, float] | None:
-        """Return the first (lat, lon) outside the inclusion fence or inside a no-fly zone."""
-        inclusions, exclusions = fence_polygons(bundle.fence)
-        if not inclusions and not exclusions:
-            return None
-        points = shapely.points(self.lon, self.lat)
-        allowed = shapely.union_all(inclusions) if inclusions else None
-        bad = np.zeros(len(points), dtype=bool)
-        if allowed is not None:
-            bad |= ~shapely.covers(allowed, points)
-        for zone in exclusions:
-            bad |= shapely.within(points, zone)
-        if not bad.any():
-            return None
-        first = int(np.flatnonzero(bad)[0])
-        return float(self.lat[first]), float(self.lon[first])
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -125,8 +87,32 @@ def run(args: argparse.Namespace) -> int:
             f"{sortie.path}: the flown track left the geofence at lat {breach[0]:.7f}, "
             f"lon {breach[1]:.7f}"
         )
+    print(flight_line(sortie, track))
     print(coverage_line(sortie, track))
     return 0
+
+
+def flight_line(sortie: Sortie, track: FlightRecord) -> str:
+    """The flown time against the estimate, and the closest approaches against the margins."""
+    estimate = bundle_time(mission_facts(sortie.bundle)).total_s
+    fence, nofly = track.clearances_m(sortie.bundle)
+    margins = _margins(sortie)
+    parts = [f"flew {track.flown_s / 60:.1f} min from arming to disarming (estimate "
+             f"{estimate / 60:.1f} min, flown/estimate {track.flown_s / estimate:.2f})",
+             f"closest to the fence {fence:.1f} m" + margins[0]]
+    if math.isfinite(nofly):
+        parts.append(f"to a no-fly zone {nofly:.1f} m" + margins[1])
+    return "; ".join(parts)
+
+
+def _margins(sortie: Sortie) -> tuple[str, str]:
+    """" (margin 5 m)" texts from the plan folder's report, or nothing."""
+    try:
+        report = json.loads((sortie.path.parent / "report.json").read_text())
+        return (f" (margin {float(report['fence_margin_m']):g} m)",
+                f" (margin {float(report['nofly_margin_m']):g} m)")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "", ""
 
 
 async def _upload_and_fly(
@@ -135,105 +121,20 @@ async def _upload_and_fly(
     capacity: Capacity,
     args: argparse.Namespace,
     bar: bool,
-) -> tuple[UploadReport, FlownTrack]:
+) -> tuple[UploadReport, FlightRecord]:
     async with open_vehicle(settings) as vehicle:
+        await preflight(vehicle, sortie, args)
         report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)
         sayer(args.quiet)("arming and starting the mission")
         limit_s = flight_limit_s(sortie.bundle, args.time_factor)
-        track = await fly_mission(vehicle, limit_s, bar)
+        track = await fly_sortie(vehicle, sortie.bundle.firmware, limit_s, bar)
     return report, track
 
 
 def flight_limit_s(bundle: MissionBundle, time_factor: float) -> float:
-    """Bound the flight's wall-clock time generously from the mission's length."""
-    positions = np.array((bundle.home[:2], *mission_positions(bundle.mission), bundle.home[:2]))
-    lat = np.radians(positions[:, 0])
-    dlat = np.diff(lat)
-    dlon = np.diff(np.radians(positions[:, 1])) * np.cos(lat[:-1])
-    length_m = float(np.sum(np.hypot(dlat, dlon))) * 6_371_000.0
-    return (FLIGHT_ALLOWANCE_S + length_m / SLOWEST_SPEED_M_S) / time_factor + 10.0
-
-
-async def fly_mission(vehicle: VehicleSession, limit_s: float, bar: bool) -> FlownTrack:
-    """Arm, start the mission and record positions until its last item is reached."""
-    telemetry = TelemetryAsync(vehicle.system)
-    action = ActionAsync(vehicle.system)
-    lat: list[float] = []
-    lon: list[float] = []
-    recorder = asyncio.create_task(_record(telemetry, lat, lon))
-    try:
-        with contextlib.suppress(Exception):
-            await telemetry.set_rate_position(POSITION_RATE_HZ)
-        await _start(vehicle, action)
-        await _follow(vehicle, limit_s, bar)
-    finally:
-        recorder.cancel()
-        await asyncio.gather(recorder, return_exceptions=True)
-        telemetry.destroy()
-        action.destroy()
-    if not lat:
-        raise FlightFailed(f"the vehicle at {vehicle.settings.url} reported no positions")
-    return FlownTrack(np.array(lat), np.array(lon))
-
-
-async def _record(telemetry: TelemetryAsync, lat: list[float], lon: list[float]) -> None:
-    async for position in telemetry.subscribe_position():
-        if math.isfinite(position.latitude_deg) and math.isfinite(position.longitude_deg):
-            lat.append(position.latitude_deg)
-            lon.append(position.longitude_deg)
-
-
-async def _start(vehicle: VehicleSession, action: ActionAsync) -> None:
-    url = vehicle.settings.url
-    try:
-        await action.arm()
-    except ActionError as exc:
-        raise FlightFailed(f"the vehicle at {url} refused to arm: {exc.result.name}") from None
-    try:
-        await vehicle.mission_raw.start_mission()
-    except MissionRawError as exc:
-        raise FlightFailed(
-            f"the vehicle at {url} did not start the mission: {exc.result.name}"
-        ) from None
-
-
-async def _follow(vehicle: VehicleSession, limit_s: float, bar: bool) -> None:
-    """Wait for the last mission item, failing on a lost link or after ``limit_s``."""
-    progress = asyncio.create_task(_mission_done(vehicle, bar))
-    link = asyncio.create_task(_link_lost(vehicle))
-    try:
-        done, _pending = await asyncio.wait({progress, link}, timeout=limit_s,
-                                            return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        for task in (progress, link):
-            task.cancel()
-        await asyncio.gather(progress, link, return_exceptions=True)
-    if not done:
-        raise FlightFailed(
-            f"the mission on {vehicle.settings.url} did not finish within {limit_s:.0f} s"
-        )
-    next(iter(done)).result()
-
-
-async def _mission_done(vehicle: VehicleSession, bar: bool) -> None:
-    with tqdm(desc="flying mission", unit="item", file=sys.stderr, disable=not bar) as shown:
-        async for progress in vehicle.mission_raw.subscribe_mission_progress():
-            if progress.total > 0:
-                shown.total = progress.total
-                shown.update(max(0, progress.current - shown.n))
-                if progress.current >= progress.total:
-                    return
-
-
-async def _link_lost(vehicle: VehicleSession) -> None:
-    assert vehicle.watch is not None
-    while True:
-        silence = await vehicle.watch.heartbeat_silence()
-        if silence is not None:
-            raise LinkLost(
-                f"lost the link to the vehicle at {vehicle.settings.url} during the flight "
-                f"(no heartbeat for {silence:.1f} s)"
-            )
+    """Bound the flight's wall-clock time generously: twice the flight model's estimate."""
+    estimate = bundle_time(mission_facts(bundle)).total_s
+    return (FLIGHT_ALLOWANCE_S + 2.0 * estimate) / time_factor + 10.0
 
 
 @dataclass(frozen=True)
@@ -250,7 +151,7 @@ class CoverageBasis:
     source: str = ""
 
 
-def coverage_line(sortie: Sortie, track: FlownTrack) -> str:
+def coverage_line(sortie: Sortie, track: FlightRecord) -> str:
     """Compare the coverage flown with the planned one, when the plan is known."""
     basis = coverage_basis(sortie)
     if isinstance(basis, str):
@@ -301,8 +202,10 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     # The gate has checked this fence before the flight, so its shapes are cached.
     local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
                           LocalFrame(lon0, lat0))
+    allowance = _number(report.get("tracking_allowance_m", 0.0))
     grid = rasterize(local, _number(report["resolution_m"], positive=True),
-                     _number(report["fence_margin_m"]), _number(report["nofly_margin_m"]),
+                     _number(report["fence_margin_m"]) + allowance,
+                     _number(report["nofly_margin_m"]) + allowance,
                      _number(report["grid_angle_deg"]))
     lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
     source = "" if lost == 0 else (

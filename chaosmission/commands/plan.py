@@ -20,6 +20,7 @@ from chaosmission.pipeline import (
     Plan,
     PlanSettings,
     plan_field,
+    tracking_allowance,
 )
 
 
@@ -131,6 +132,15 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
     share = getattr(args, "accept_share", ACCEPT_SHARE)
     if not 0 < share <= 1:  # also refuses nan
         raise UsageError(f"--accept-share must be in (0, 1], got {share}")
+    firmware = getattr(args, "firmware", None) or PlanSettings.firmware
+    allowance = getattr(args, "tracking_allowance_m", None)
+    if allowance is None:
+        allowance = tracking_allowance(firmware)
+    elif not (math.isfinite(allowance) and allowance >= 0):
+        raise UsageError("--tracking-allowance-m must be a finite distance >= 0")
+    speed = getattr(args, "speed_m_s", None) or PlanSettings.speed_m_s
+    if not (math.isfinite(speed) and speed > 0):
+        raise UsageError("--speed-m-s must be a positive number")
     return PlanSettings(
         method=getattr(args, "method", "guided"),
         candidates=getattr(args, "candidates", DEFAULT_CANDIDATES),
@@ -142,7 +152,7 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
         nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
         decomposition=args.decomposition, seed=args.seed,
-        speed_m_s=getattr(args, "speed_m_s", PlanSettings.speed_m_s),
+        speed_m_s=speed, firmware=firmware, tracking_allowance_m=allowance,
     )
 
 

@@ -1,9 +1,10 @@
 """``chaosmission show DIR_OR_PLAN``: what a plan folder or a .plan file holds, in brief.
 
 A plan folder is summarised from its report.json (field, path, patrol, one line per
-sortie); a single .plan file, which may come from another tool, from its items: firmware,
-home, items, the flown length and an estimated flight time. ``--json`` prints the same
-figures as one JSON object, for scripts.
+sortie, the vehicle parameters the plan relies on); a single .plan file, which may come
+from another tool, from its items: firmware, home, items, the flown length, the flight
+time the firmware's flight model gives it and the parameters it relies on. ``--json``
+prints the same figures as one JSON object, for scripts.
 """
 
 from __future__ import annotations
@@ -16,14 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from chaosmission.errors import FieldError
+from chaosmission.errors import FieldError, SafetyViolation
 from chaosmission.fence import fence_shapes
-from chaosmission.items import MAV, MissionBundle
-from chaosmission.mission import MissionSettings
-from chaosmission.projection import LocalFrame
+from chaosmission.preflight import bundle_needs, bundle_time, mission_facts, requirements
 from chaosmission.qgc_plan import read_plan
-from chaosmission.sortie_geojson import sortie_path
-from chaosmission.sorties import CLIMB_RATE_M_S, DESCENT_RATE_M_S, flight_time_s
+from chaosmission.safety import check_bundle
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -73,6 +71,8 @@ def folder_summary(folder: Path) -> dict[str, Any]:
         "sorties": report.get("sorties", []),
         "method": report.get("method"),
         "surveillance": report.get("surveillance"),
+        "tracking_allowance_m": report.get("tracking_allowance_m"),
+        "vehicle_parameters": report.get("vehicle_parameters") or [],
     }
 
 
@@ -127,7 +127,18 @@ def folder_text(summary: dict[str, Any]) -> str:
         ]
     else:
         lines.append("  no sorties in this folder's report")
+    lines += parameter_lines(summary["vehicle_parameters"], (summary["mission"] or {}).get(
+        "firmware"))
     return "\n".join(lines)
+
+
+def parameter_lines(parameters: list[dict], firmware: str | None) -> list[str]:
+    """The vehicle parameters a plan relies on, one line each (``upload`` checks them)."""
+    if not parameters:
+        return []
+    lines = [f"  vehicle parameters this plan relies on ({firmware}; upload checks them):"]
+    lines += [f"    {p['name']} {p['needed']}: {p['why']}" for p in parameters]
+    return lines
 
 
 # -- single .plan files -------------------------------------------------------------------
@@ -138,58 +149,40 @@ def plan_file_summary(path: Path) -> dict[str, Any]:
     if path.suffix.lower() != ".plan":
         raise FieldError(f"{path}: expected a plan folder or a .plan file")
     bundle = read_plan(path)
-    points = sortie_path(bundle)
-    length = _length_m(points, bundle.home)
-    altitude, speed = _altitude_and_speed(bundle)
-    settings = MissionSettings(altitude_m=altitude, speed_m_s=speed, firmware=bundle.firmware)
+    facts = mission_facts(bundle)
+    time = bundle_time(facts)
     shapes = fence_shapes(bundle.fence)
+    length = float(np.hypot(*np.diff(facts.points_xy, axis=0).T).sum())
     return {
         "plan": str(path),
         "firmware": bundle.firmware,
         "home": list(bundle.home),
         "items": len(bundle.mission),
-        "positions": len(points),
+        "positions": len(facts.points_xy),
         "length_m": round(length, 2),
-        "altitude_m": altitude,
-        "speed_m_s": speed,
-        "flight_time_s": round(flight_time_s(length, settings, _end_command(bundle)), 1),
-        "end": _end_command(bundle),
+        "altitude_m": facts.altitude_m,
+        "speed_m_s": facts.speed_m_s,
+        "flight_time_s": round(time.total_s, 1),
+        "takeoff_s": round(time.takeoff_s, 1),
+        "landing_s": round(time.landing_s, 1),
+        "end": facts.end,
         "fence": {"inclusions": sum(s.inclusion for s in shapes),
                   "exclusions": sum(not s.inclusion for s in shapes),
                   "items": len(bundle.fence)},
         "rally": len(bundle.rally),
+        "vehicle_parameters": [{"name": r.name, "needed": r.needed, "why": r.why}
+                               for r in requirements(bundle_needs(facts, _clearance(bundle)))],
     }
 
 
-def _length_m(points: tuple[tuple[float, float], ...], home: tuple[float, float, float]) -> float:
-    """Horizontal length of a (lat, lon) polyline, in a local frame centred on home."""
-    if len(points) < 2:
+def _clearance(bundle) -> float:
+    """How far the mission's legs keep from its own fence: what the vehicle may stray."""
+    try:
+        gate = check_bundle(bundle)
+    except SafetyViolation:
         return 0.0
-    lat, lon = np.array(points, float).T
-    x, y = LocalFrame(lon0=home[1], lat0=home[0]).to_local(lon, lat)
-    return float(np.hypot(np.diff(x), np.diff(y)).sum())
-
-
-def _altitude_and_speed(bundle: MissionBundle) -> tuple[float, float]:
-    """Cruise altitude (the take-off's, else the first item's) and speed (DO_CHANGE_SPEED)."""
-    defaults = MissionSettings()
-    altitude, speed = None, None
-    for item in bundle.mission:
-        if item.command == MAV.MAV_CMD_NAV_TAKEOFF and altitude is None:
-            altitude = item.z
-        if item.command == MAV.MAV_CMD_DO_CHANGE_SPEED and speed is None and item.param2 > 0:
-            speed = item.param2
-    altitude = altitude if altitude and math.isfinite(altitude) and altitude > 0 else (
-        defaults.altitude_m)
-    return float(altitude), float(speed or defaults.speed_m_s)
-
-
-def _end_command(bundle: MissionBundle) -> str:
-    if not bundle.mission:
-        return "none"
-    names = {MAV.MAV_CMD_NAV_LAND: "land", MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH: "rtl",
-             MAV.MAV_CMD_NAV_LOITER_UNLIM: "loiter"}
-    return names.get(bundle.mission[-1].command, f"command {bundle.mission[-1].command}")
+    clearance = min(gate.min_fence_clearance_m, gate.min_nofly_clearance_m)
+    return round(clearance, 2) if math.isfinite(clearance) else 0.0
 
 
 def plan_file_text(summary: dict[str, Any]) -> str:
@@ -202,10 +195,12 @@ def plan_file_text(summary: dict[str, Any]) -> str:
         f"  mission: {summary['items']} items, {summary['positions']} positions, "
         f"{summary['length_m'] / 1000:.2f} km, ends with {summary['end']}",
         f"  estimated flight time: {_duration(summary['flight_time_s'])} at "
-        f"{summary['speed_m_s']:g} m/s and {summary['altitude_m']:g} m (climb "
-        f"{CLIMB_RATE_M_S:g} m/s, descent {DESCENT_RATE_M_S:g} m/s)",
+        f"{summary['speed_m_s']:g} m/s and {summary['altitude_m']:g} m, arming to disarming, "
+        f"as {summary['firmware']} flies it with default parameters (take-off "
+        f"{summary['takeoff_s']:.0f} s, landing {summary['landing_s']:.0f} s)",
         f"  fence: {fence['inclusions']} inclusion and {fence['exclusions']} exclusion "
         f"shapes, {fence['items']} items; rally points: {summary['rally']}",
+        *parameter_lines(summary["vehicle_parameters"], summary["firmware"]),
     ])
 
 

@@ -5,6 +5,12 @@ see, replay and audit exactly what was uploaded), the output folder of ``chaosmi
 plan``, or a single .plan file. Whatever its origin, the sortie passes the independent
 safety gate again before anything goes on the link: a .plan file may have been written by
 another tool or edited by hand.
+
+Before the upload the vehicle's parameters are read and checked against what the sortie
+needs (:mod:`chaosmission.preflight`), and the sortie is timed again with the vehicle's own
+flight parameters against the endurance it was planned for: a problem is one line each and
+exit code 2, with nothing uploaded. ``--set-params`` sets the needed values and reads them
+back; ``--no-param-check`` skips the check and says so.
 """
 
 from __future__ import annotations
@@ -12,6 +18,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import json
+import math
 import re
 import sys
 from collections.abc import Callable, Iterator
@@ -23,12 +31,21 @@ from pymavlink import mavutil
 from tqdm import tqdm
 
 from chaosmission.commands.plan import add_plan_options, plan_into
-from chaosmission.errors import FieldError, SafetyViolation
+from chaosmission.errors import FieldError, ParameterProblem, SafetyViolation
 from chaosmission.exports import add_mission_options
 from chaosmission.items import MissionBundle
 from chaosmission.pipeline import Plan
+from chaosmission.preflight import (
+    MissionFacts,
+    bundle_needs,
+    bundle_time,
+    check,
+    checked_parameters,
+    mission_facts,
+)
 from chaosmission.qgc_plan import read_plan
 from chaosmission.safety import check_bundle
+from chaosmission.sorties import DEFAULT_ENDURANCE_MIN
 from chaosmission.upload import (
     DEFAULT_CONNECTION,
     Hooks,
@@ -94,6 +111,16 @@ def add_link_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--quiet", action="store_true", help="no progress bar and no step-by-step lines"
     )
+    params = parser.add_mutually_exclusive_group()
+    params.add_argument(
+        "--set-params", action="store_true",
+        help="set the vehicle parameters the pre-flight check finds wrong to the values "
+        "the sortie needs, and read them back, before uploading",
+    )  # fmt: skip
+    params.add_argument(
+        "--no-param-check", action="store_true",
+        help="upload without reading and checking the vehicle's parameters",
+    )  # fmt: skip
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -127,16 +154,83 @@ def run(args: argparse.Namespace) -> int:
     sortie = resolve_sortie(args, say)
     check_safe(sortie)
     with vehicle_link(args, sortie.bundle, say) as (settings, capacity):
-        report = asyncio.run(_upload(sortie, settings, capacity, args.quiet))
+        report = asyncio.run(_upload(sortie, settings, capacity, args))
     print(summary_line(sortie, report))
     return 0
 
 
 async def _upload(
-    sortie: Sortie, settings: LinkSettings, capacity: Capacity, quiet: bool
+    sortie: Sortie, settings: LinkSettings, capacity: Capacity, args: argparse.Namespace
 ) -> UploadReport:
     async with open_vehicle(settings) as vehicle:
-        return await upload_with_bar(vehicle, sortie, capacity, quiet)
+        await preflight(vehicle, sortie, args)
+        return await upload_with_bar(vehicle, sortie, capacity, args.quiet)
+
+
+async def preflight(vehicle: VehicleSession, sortie: Sortie, args: argparse.Namespace) -> None:
+    """Check the vehicle's parameters against the sortie (or say that the check is
+    skipped); with --set-params, set what is wrong, then check again. Raises
+    :class:`ParameterProblem` with one line per problem left."""
+    say = sayer(args.quiet)
+    if args.no_param_check:
+        say("parameter check skipped (--no-param-check): the vehicle's fences, speed limits "
+            "and acceptance radius were not checked against this sortie")
+        return
+    facts = mission_facts(sortie.bundle)
+    needs = bundle_needs(facts, tracking_allowance(sortie))
+    names = checked_parameters(facts.firmware)
+    values = await vehicle.read_parameters(names)
+    problems = check(needs, values)
+    if problems and args.set_params:
+        for problem in problems:
+            got = await vehicle.set_parameter(problem.name, problem.fix)
+            say(f"set parameter {problem.name} from {problem.value:g} to {got:g}")
+        values = await vehicle.read_parameters(names)
+        problems = check(needs, values)
+    lines = [problem.line() for problem in problems]
+    if not problems:
+        lines += endurance_problem(sortie, facts, values, args)
+    if lines:
+        hint = "" if args.set_params else "; --set-params sets the needed values"
+        raise ParameterProblem("\n".join([*lines, f"{sortie.path}: not uploaded{hint}"]))
+    say(f"vehicle parameters checked: {len(values)} read, none in the way of this sortie")
+
+
+def tracking_allowance(sortie: Sortie) -> float:
+    """How far the vehicle may stray from the sortie's legs: the allowance it was planned
+    with (its folder's report.json), else how far its legs keep from its own fence."""
+    report = _report(sortie)
+    allowance = report.get("tracking_allowance_m") if report else None
+    if isinstance(allowance, int | float) and math.isfinite(allowance) and allowance >= 0:
+        return float(allowance)
+    gate = check_bundle(sortie.bundle)
+    clearance = min(gate.min_fence_clearance_m, gate.min_nofly_clearance_m)
+    return round(clearance, 2) if math.isfinite(clearance) else 0.0
+
+
+def endurance_problem(sortie: Sortie, facts: MissionFacts, values: dict[str, float],
+                      args: argparse.Namespace) -> list[str]:
+    """A line if the sortie, timed with the vehicle's own flight parameters, outlasts the
+    endurance it was planned for (its report's, else --endurance-min)."""
+    report = _report(sortie) or {}
+    planned = (report.get("patrol") or {}).get("endurance_min")
+    endurance = planned if isinstance(planned, int | float) else getattr(
+        args, "endurance_min", None) or DEFAULT_ENDURANCE_MIN
+    seconds = bundle_time(facts, values).total_s
+    if seconds <= endurance * 60.0:
+        return []
+    return [f"flight time: {sortie.path.name} takes {seconds / 60:.1f} min with this vehicle's "
+            f"parameters, over the {endurance:g} min endurance it was planned for; plan it "
+            "again for this vehicle or with a shorter --endurance-min"]
+
+
+def _report(sortie: Sortie) -> dict | None:
+    """The report.json of the sortie's plan folder, when there is a readable one."""
+    try:
+        content = json.loads((sortie.path.parent / "report.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return content if isinstance(content, dict) else None
 
 
 async def upload_with_bar(

@@ -1,0 +1,450 @@
+"""How long PX4 and ArduPilot take to fly a sortie: a model each firmware's SITL confirms.
+
+A mission is not flown at its cruise speed. Both autopilots slow down for every corner and
+accelerate out of it, at rates their parameters set, and a chaotic patrol is mostly short
+legs and sharp corners. This module turns a waypoint polyline into seconds, per firmware:
+
+* **ArduPilot Copter** (AC_WPNav with S-curves, libraries/AP_Math/SCurve.cpp). Every leg is
+  an S-curve from rest to rest: jerk ``WPNAV_JERK``, acceleration ``WPNAV_ACCEL``, speed the
+  mission's. At a waypoint the next leg starts while this one decelerates
+  (``SCurve::advance_target_along_track``, "fast waypoint"): the overlap is the longest for
+  which, at the turn's mid point, the blended position stays within ``WPNAV_RADIUS`` of the
+  corner, the blended speed below the cruise speed and the blended acceleration below
+  ``WPNAV_ACCEL_C`` (0: twice ``WPNAV_ACCEL``). A leg's time is its S-curve minus half of
+  each overlap; nothing is fitted but a constant per waypoint.
+* **PX4** (FlightTaskAuto and PositionSmoothing, src/lib/motion_planning). The vehicle
+  switches to the next waypoint within ``NAV_ACC_RAD`` of the current one, passing it at
+  ``sqrt(MPC_XY_TRAJ_P * MPC_ACC_HOR * NAV_ACC_RAD * tan(alpha / 2))`` for an inner angle
+  alpha (TrajectoryConstraints.hpp, computeMaxSpeedInWaypoint). It accelerates out with
+  ``MPC_ACC_HOR`` and ``MPC_JERK_AUTO`` and brakes along PX4's braking curve
+  (TrajMath.hpp, computeMaxSpeedFromDistance), which reaches the corner speed early and
+  so costs more than a plain deceleration. Three terms are fitted to PX4 SITL: the turn
+  itself (the vehicle turns its heading to the new leg at about ``MPC_YAWRAUTO_MAX`` while
+  it re-aims), a constant per waypoint, and the velocity loop's lag behind the trajectory
+  on long legs.
+* **Vertical phases** follow each firmware's take-off and landing logic: PX4 climbs at
+  ``MPC_TKO_SPEED`` below ``MPC_LAND_ALT1`` and at ``MPC_Z_V_AUTO_UP`` above, descends at
+  ``MPC_Z_V_AUTO_DN`` down to ``MPC_LAND_ALT1`` and at ``MPC_LAND_SPEED`` below it;
+  ArduPilot climbs at ``WPNAV_SPEED_UP`` and lands at ``WPNAV_SPEED_DN`` (or
+  ``LAND_SPEED_HIGH``) down to ``LAND_ALT_LOW``, then at ``LAND_SPEED``. Each adds a
+  constant for spool-up, landing detection and disarming, measured in SITL.
+
+The leg before a landing or an RTL ends at rest (neither firmware blends a waypoint into a
+landing), and so does the first leg's start after take-off. The fitted constants were
+measured on PX4 v1.15 SIH and ArduCopter 4.7-dev SITL with default parameters (README:
+"Flight time"); a real airframe's tuning changes them a little, which is why a sortie is
+sized with a reserve on top of this estimate (``--endurance-min`` is after the reserve).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+FIRMWARES = ("px4", "ardupilot")
+_BISECTIONS = 40
+
+
+@dataclass(frozen=True)
+class FirmwareParameter:
+    """One parameter the flight model or the pre-flight check reads: its default in the
+    firmware's own unit, the factor that turns that unit into SI, and what it does here."""
+
+    name: str
+    default: float
+    si_per_unit: float
+    unit: str
+    role: str
+
+
+def _table(*entries: FirmwareParameter) -> dict[str, FirmwareParameter]:
+    return {entry.name: entry for entry in entries}
+
+
+P = FirmwareParameter
+#: PX4 v1.15 multicopter defaults (the *_params.c files; NAV_ACC_RAD and RTL_RETURN_ALT
+#: from ROMFS rc.mc_defaults).
+PX4_PARAMETERS = _table(
+    P("MPC_XY_VEL_MAX", 12.0, 1.0, "m/s", "ceiling on the mission's cruise speed"),
+    P("MPC_XY_CRUISE", 5.0, 1.0, "m/s", "speed of legs flown before DO_CHANGE_SPEED and of RTL"),
+    P("MPC_ACC_HOR", 3.0, 1.0, "m/s2", "acceleration out of and into corners"),
+    P("MPC_JERK_AUTO", 4.0, 1.0, "m/s3", "jerk of those accelerations"),
+    P("MPC_XY_TRAJ_P", 0.5, 1.0, "", "share of MPC_ACC_HOR used in a corner"),
+    P("NAV_ACC_RAD", 2.0, 1.0, "m", "distance at which a waypoint counts as reached"),
+    P("MPC_YAWRAUTO_MAX", 45.0, 1.0, "deg/s", "heading rate while turning onto a new leg"),
+    P("MPC_TKO_SPEED", 1.5, 1.0, "m/s", "climb rate below MPC_LAND_ALT1"),
+    P("MPC_TKO_RAMP_T", 3.0, 1.0, "s", "take-off thrust ramp"),
+    P("MPC_Z_V_AUTO_UP", 3.0, 1.0, "m/s", "climb rate above MPC_LAND_ALT1"),
+    P("MPC_Z_V_AUTO_DN", 1.5, 1.0, "m/s", "descent rate above MPC_LAND_ALT1"),
+    P("MPC_LAND_ALT1", 10.0, 1.0, "m", "altitude below which take-off and landing slow down"),
+    P("MPC_LAND_SPEED", 0.7, 1.0, "m/s", "final descent rate of a landing"),
+    P("RTL_RETURN_ALT", 30.0, 1.0, "m", "altitude an RTL climbs to before flying home"),
+    P("RTL_DESCEND_ALT", 10.0, 1.0, "m", "altitude an RTL descends to above home"),
+    P("MIS_DIST_1WP", 900.0, 1.0, "m", "largest distance from home to the first waypoint"),
+    P("GF_ACTION", 2.0, 1.0, "", "what a geofence breach does (0 none)"),
+    P("GF_MAX_HOR_DIST", 0.0, 1.0, "m", "horizontal distance limit from home (0 off)"),
+    P("GF_MAX_VER_DIST", 0.0, 1.0, "m", "altitude limit above home (0 off)"),
+)
+#: ArduCopter 4.7 defaults (AC_WPNav.cpp, AC_Fence.cpp, ArduCopter/config.h, Parameters.cpp).
+ARDUPILOT_PARAMETERS = _table(
+    P("WPNAV_SPEED", 1000.0, 0.01, "cm/s", "speed of legs flown before DO_CHANGE_SPEED and of RTL"),
+    P("WPNAV_ACCEL", 250.0, 0.01, "cm/s2", "acceleration of each leg's S-curve"),
+    P("WPNAV_ACCEL_C", 0.0, 0.01, "cm/s2", "corner acceleration (0: twice WPNAV_ACCEL)"),
+    P("WPNAV_JERK", 1.0, 1.0, "m/s3", "jerk of each leg's S-curve"),
+    P("WPNAV_RADIUS", 200.0, 0.01, "cm", "how far from a waypoint a corner may be blended"),
+    P("WPNAV_SPEED_UP", 250.0, 0.01, "cm/s", "climb rate"),
+    P("WPNAV_SPEED_DN", 150.0, 0.01, "cm/s", "descent rate above LAND_ALT_LOW"),
+    P("WPNAV_ACCEL_Z", 100.0, 0.01, "cm/s2", "vertical acceleration"),
+    P("LAND_SPEED", 50.0, 0.01, "cm/s", "final descent rate of a landing"),
+    P("LAND_SPEED_HIGH", 0.0, 0.01, "cm/s", "descent rate above LAND_ALT_LOW (0: WPNAV_SPEED_DN)"),
+    P("LAND_ALT_LOW", 1000.0, 0.01, "cm", "altitude below which a landing slows to LAND_SPEED"),
+    P("RTL_ALT", 1500.0, 0.01, "cm", "altitude an RTL climbs to before flying home"),
+    P("RTL_SPEED", 0.0, 0.01, "cm/s", "RTL speed (0: WPNAV_SPEED)"),
+    P("RTL_LOIT_TIME", 5000.0, 0.001, "ms", "hover above home before an RTL lands"),
+    P("FENCE_ENABLE", 0.0, 1.0, "", "whether the fence is enforced"),
+    P("FENCE_TYPE", 7.0, 1.0, "", "fences in force: 1 max altitude, 2 circle, 4 polygon"),
+    P("FENCE_RADIUS", 300.0, 1.0, "m", "circle fence radius around home"),
+    P("FENCE_ALT_MAX", 100.0, 1.0, "m", "altitude fence"),
+    P("FENCE_MARGIN", 2.0, 1.0, "m", "distance the vehicle keeps from a fence"),
+)
+del P
+FIRMWARE_PARAMETERS: dict[str, dict[str, FirmwareParameter]] = {
+    "px4": PX4_PARAMETERS, "ardupilot": ARDUPILOT_PARAMETERS,
+}
+
+# Constants measured in SITL (PX4 v1.15 SIH, ArduCopter 4.7-dev, default parameters, at 5
+# and 8 m/s; the fit is ``python bench/sitl_flights.py --fit``). PX4: on top of the
+# trajectory's own time, every leg that starts at a corner costs PX4_WAYPOINT_S, the turn
+# there PX4_TURN_S_PER_DEG per degree (at MPC_YAWRAUTO_MAX = 45 deg/s), and a leg with t
+# seconds at cruise PX4_LAG_S * (1 - exp(-(t - PX4_LAG_AFTER_S) / PX4_LAG_TAU_S)) for the
+# velocity loop catching up with the trajectory (its P/I time constant); all three grow
+# with the cruise speed, in proportion to it from PX4_FIT_SPEED_M_S.
+PX4_FIT_SPEED_M_S = 8.0
+PX4_WAYPOINT_S = -0.333
+PX4_TURN_S_PER_DEG = 0.020
+PX4_LAG_S = 1.669
+PX4_LAG_TAU_S = 4.5
+PX4_LAG_AFTER_S = 3.0
+ARDUPILOT_WAYPOINT_S = 0.35
+# Arming and spool-up before the climb, and landing detection plus disarming after touchdown.
+PX4_TAKEOFF_EXTRA_S = 3.8
+PX4_TOUCHDOWN_S = 5.4
+ARDUPILOT_TAKEOFF_EXTRA_S = 3.0
+ARDUPILOT_TOUCHDOWN_S = 3.3
+
+
+@dataclass(frozen=True)
+class SortieTime:
+    """Seconds in each phase of one sortie, from arming to disarming."""
+
+    takeoff_s: float
+    legs_s: float
+    landing_s: float
+
+    @property
+    def total_s(self) -> float:
+        """From arming to disarming."""
+        return self.takeoff_s + self.legs_s + self.landing_s
+
+
+def turn_angles(points: np.ndarray) -> np.ndarray:
+    """Heading change at each inner vertex of a polyline, in degrees (0 straight on, 180 a
+    reversal); a zero-length leg counts as a reversal, since the vehicle stops there."""
+    delta = np.diff(np.asarray(points, float).reshape(-1, 2), axis=0)
+    lengths = np.hypot(delta[:, 0], delta[:, 1])
+    heading = np.arctan2(delta[:, 1], delta[:, 0])
+    angle = np.degrees(np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi))
+    stopped = (lengths[:-1] < 1e-9) | (lengths[1:] < 1e-9)
+    return np.where(stopped, 180.0, angle)
+
+
+def _ramp_s(delta_v: np.ndarray, accel: float, jerk: float) -> np.ndarray:
+    """Time of a jerk-limited speed change of ``delta_v`` (trapezoidal acceleration)."""
+    dv = np.maximum(delta_v, 0.0)
+    return np.where(dv >= accel * accel / jerk, dv / accel + accel / jerk,
+                    2.0 * np.sqrt(dv / jerk))
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """The flight time of one firmware at one planned speed, with the vehicle's parameters.
+
+    ``params`` holds parameter values in the firmware's own units; any it does not name
+    keep their defaults (:data:`FIRMWARE_PARAMETERS`).
+    """
+
+    firmware: str
+    speed_m_s: float
+    params: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.firmware not in FIRMWARES:
+            raise ValueError(f"firmware {self.firmware!r}: expected one of {FIRMWARES}")
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
+            raise ValueError(f"speed {self.speed_m_s} m/s: must be a positive number")
+
+    def value(self, name: str) -> float:
+        """A parameter in SI units (m, m/s, s, ...), the vehicle's or the default."""
+        entry = FIRMWARE_PARAMETERS[self.firmware][name]
+        return float(self.params.get(name, entry.default)) * entry.si_per_unit
+
+    @cached_property
+    def cruise_m_s(self) -> float:
+        """The speed the legs are flown at: the planned one, capped by PX4's
+        MPC_XY_VEL_MAX (ArduPilot applies DO_CHANGE_SPEED as given)."""
+        if self.firmware == "px4":
+            return min(self.speed_m_s, self.value("MPC_XY_VEL_MAX"))
+        return self.speed_m_s
+
+    @cached_property
+    def acceptance_radius_m(self) -> float:
+        """How far from a waypoint the vehicle turns for the next one."""
+        return self.value("NAV_ACC_RAD" if self.firmware == "px4" else "WPNAV_RADIUS")
+
+    # -- horizontal legs ---------------------------------------------------------------
+
+    def leg_times(self, points: np.ndarray) -> np.ndarray:
+        """Seconds of each leg of a waypoint polyline flown at rest at both ends."""
+        points = np.asarray(points, float).reshape(-1, 2)
+        if len(points) < 2:
+            return np.zeros(0)
+        lengths = np.hypot(*np.diff(points, axis=0).T)
+        turns = turn_angles(points)
+        start = np.concatenate([[180.0], turns])
+        end = np.concatenate([turns, [180.0]])
+        return self._legs(lengths, start, end, chained=True)
+
+    def candidate_times(self, start: tuple[float, float], previous: tuple[float, float] | None,
+                        ends: np.ndarray) -> np.ndarray:
+        """Seconds from ``start`` to each of ``ends`` after arriving from ``previous``
+        (None: from rest). The corner at ``start`` is charged to the new leg; the one at
+        its end, which the next choice decides, is taken as a right angle."""
+        ends = np.asarray(ends, float).reshape(-1, 2)
+        delta = ends - np.asarray(start, float)
+        lengths = np.hypot(delta[:, 0], delta[:, 1])
+        if previous is None or math.dist(previous, start) < 1e-9:
+            turn = np.full(len(ends), 180.0)
+        else:
+            incoming = math.atan2(start[1] - previous[1], start[0] - previous[0])
+            outgoing = np.arctan2(delta[:, 1], delta[:, 0])
+            turn = np.degrees(np.abs((outgoing - incoming + np.pi) % (2 * np.pi) - np.pi))
+            turn = np.where(lengths < 1e-9, 180.0, turn)
+        return self._legs(lengths, turn, np.full(len(ends), 90.0))
+
+    def _legs(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
+              chained: bool = False) -> np.ndarray:
+        if self.firmware == "px4":
+            return self._px4_legs(lengths, start_turn, end_turn)
+        return self._ardupilot_legs(lengths, start_turn, end_turn, chained)
+
+    def _px4_corner_speed(self, turn_deg: np.ndarray) -> np.ndarray:
+        """PX4's speed through a corner (computeMaxSpeedInWaypoint), 0 for a reversal."""
+        alpha = np.clip(np.pi - np.radians(turn_deg), 0.0, np.pi - 1e-6)
+        accel = self.value("MPC_XY_TRAJ_P") * self.value("MPC_ACC_HOR")
+        return np.minimum(self.cruise_m_s,
+                          np.sqrt(accel * self.acceptance_radius_m * np.tan(alpha / 2.0)))
+
+    def _px4_legs(self, lengths: np.ndarray, start_turn: np.ndarray,
+                  end_turn: np.ndarray) -> np.ndarray:
+        base, corner, turn, lag = self.px4_terms(lengths, start_turn, end_turn)
+        return base + PX4_WAYPOINT_S * corner + PX4_TURN_S_PER_DEG * turn + PX4_LAG_S * lag
+
+    def px4_terms(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """PX4 leg times without the fitted terms, and the fitted terms' factors, each in
+        proportion to the cruise speed (from PX4_FIT_SPEED_M_S): 1 for a leg that starts
+        at a corner, the turn there (degrees, scaled to MPC_YAWRAUTO_MAX = 45), and the
+        share of the velocity loop's lag the leg sees.
+
+        The trajectory accelerates from the speed left after the last corner, cruises, and
+        brakes along the braking curve to the switch point NAV_ACC_RAD before the next
+        corner (or to rest at the leg's end)."""
+        v_max, accel, jerk = self.cruise_m_s, self.value("MPC_ACC_HOR"), self.value("MPC_JERK_AUTO")
+        radius = self.acceptance_radius_m
+        b = 4.0 * accel * accel / jerk  # braking curve: v^2 + b v = 2 a d + c^2
+        at_corner = start_turn < 180.0
+        end_rest = end_turn >= 180.0
+
+        def curve_speed(distance: np.ndarray, corner: np.ndarray) -> np.ndarray:
+            root = np.sqrt(b * b + 8.0 * accel * np.maximum(distance, 0.0) + 4.0 * corner**2)
+            return np.maximum(corner, 0.5 * (root - b))
+
+        corner_out = np.where(end_rest, 0.0, self._px4_corner_speed(end_turn))
+        corner_in = np.where(at_corner, self._px4_corner_speed(start_turn), 0.0)
+        # Speed when the previous waypoint was switched, carried into the new direction.
+        carried = curve_speed(np.full_like(lengths, radius), corner_in) * np.maximum(
+            np.cos(np.radians(start_turn)), 0.0)
+        entry = np.where(at_corner, np.minimum(carried, v_max), 0.0)
+        # The switch came NAV_ACC_RAD before the previous waypoint: that much of the corner
+        # is cut (law of cosines), and this leg ends as far before its own end waypoint.
+        from_switch = np.where(at_corner, np.sqrt(
+            lengths**2 + radius**2 + 2.0 * lengths * radius * np.cos(np.radians(start_turn))),
+            lengths)
+        stop = np.full_like(lengths, radius)  # a stop, too, is reached NAV_ACC_RAD before
+
+        def brake_from(v: np.ndarray) -> np.ndarray:
+            return np.maximum((v * v + b * v - corner_out**2) / (2.0 * accel), stop) - stop
+
+        def needed(peak: np.ndarray) -> np.ndarray:
+            return (entry + peak) / 2.0 * _ramp_s(peak - entry, accel, jerk) + brake_from(peak)
+
+        low, high = entry.copy(), np.full_like(entry, v_max)
+        reaches = needed(high) <= from_switch
+        for _ in range(_BISECTIONS):
+            middle = (low + high) / 2.0
+            over = needed(middle) > from_switch
+            high, low = np.where(over, middle, high), np.where(over, low, middle)
+        peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
+        final = np.clip(curve_speed(stop, corner_out), 1e-3, peak)
+        braking = (peak - final) / accel + b / (2.0 * accel) * np.log(peak / final)
+        cruising = np.maximum(from_switch - needed(peak), 0.0) / peak
+        base = _ramp_s(peak - entry, accel, jerk) + cruising + braking
+        scale = v_max / PX4_FIT_SPEED_M_S
+        lag = 1.0 - np.exp(-np.maximum(cruising - PX4_LAG_AFTER_S, 0.0) / PX4_LAG_TAU_S)
+        turn = np.where(at_corner, start_turn * 45.0 / self.value("MPC_YAWRAUTO_MAX"), 0.0)
+        return base, at_corner * scale, turn * scale, lag * scale
+
+    def _ardupilot_legs(self, lengths: np.ndarray, start_turn: np.ndarray,
+                        end_turn: np.ndarray, chained: bool) -> np.ndarray:
+        """Each leg's rest-to-rest S-curve, minus half the blend at each end. A blend lasts
+        at most the shorter of the two legs' ramps: known for consecutive legs
+        (``chained``), else the leg is taken to match its neighbours."""
+        v_max, accel, jerk = self.cruise_m_s, self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
+        full_s = v_max / accel + accel / jerk if v_max >= accel * accel / jerk else (
+            2.0 * math.sqrt(v_max / jerk))
+        full_m = v_max * full_s / 2.0
+        low, high = np.zeros_like(lengths), np.full_like(lengths, v_max)
+        for _ in range(_BISECTIONS):  # peak speed of legs too short to reach the cruise
+            middle = (low + high) / 2.0
+            over = middle * _ramp_s(middle, accel, jerk) > lengths
+            high, low = np.where(over, middle, high), np.where(over, low, middle)
+        short = lengths < 2.0 * full_m
+        ramp_s = np.where(short, _ramp_s(low, accel, jerk), full_s)
+        rest_to_rest = np.where(short, 2.0 * ramp_s, lengths / v_max + full_s)
+        if chained:
+            shared = np.minimum(ramp_s[:-1], ramp_s[1:])
+            blend = self._ardupilot_blend(end_turn[:-1], shared)
+            start_blend = np.concatenate([[0.0], blend])
+            end_blend = np.concatenate([blend, [0.0]])
+        else:
+            start_blend = self._ardupilot_blend(start_turn, ramp_s)
+            end_blend = self._ardupilot_blend(end_turn, ramp_s)
+        return rest_to_rest - (start_blend + end_blend) / 2.0 + ARDUPILOT_WAYPOINT_S * (
+            start_turn < 180.0)
+
+    def _ardupilot_blend(self, turn_deg: np.ndarray, longest: np.ndarray) -> np.ndarray:
+        """The overlap of two legs at a corner (SCurve::advance_target_along_track): the
+        longest tau for which, tau / 2 into the blend, the two legs' summed position offset
+        stays within WPNAV_RADIUS, their summed speed below the cruise speed and their
+        summed acceleration below WPNAV_ACCEL_C. 0 for a stop."""
+        accel, jerk = self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
+        corner_accel = self.value("WPNAV_ACCEL_C") or 2.0 * accel
+        half = np.radians(turn_deg) / 2.0
+        sin_h, cos_h = np.sin(half), np.cos(half)
+        ramp_up = accel / jerk
+
+        def fits(tau: np.ndarray) -> np.ndarray:
+            t = tau / 2.0
+            on_ramp = t <= ramp_up
+            dist = np.where(on_ramp, jerk * t**3 / 6.0, jerk * ramp_up**3 / 6.0
+                            + jerk * ramp_up**2 / 2.0 * (t - ramp_up)
+                            + accel * (t - ramp_up) ** 2 / 2.0)
+            speed = np.where(on_ramp, jerk * t**2 / 2.0,
+                             jerk * ramp_up**2 / 2.0 + accel * (t - ramp_up))
+            acc = np.where(on_ramp, jerk * t, accel)
+            return ((2.0 * dist * sin_h < self.acceptance_radius_m)
+                    & (2.0 * speed * cos_h < self.cruise_m_s)
+                    & (2.0 * acc * sin_h < corner_accel))
+
+        low, high = np.zeros_like(longest), longest.copy()
+        whole = fits(high)
+        for _ in range(_BISECTIONS):
+            middle = (low + high) / 2.0
+            ok = fits(middle)
+            low, high = np.where(ok, middle, low), np.where(ok, high, middle)
+        return np.where(turn_deg >= 180.0, 0.0, np.where(whole, longest, low))
+
+    # -- vertical phases and whole sorties -----------------------------------------------
+
+    def takeoff_s(self, altitude_m: float) -> float:
+        """From arming to reaching ``altitude_m`` above home."""
+        if self.firmware == "px4":
+            low = min(altitude_m, self.value("MPC_LAND_ALT1"))
+            up = self.value("MPC_Z_V_AUTO_UP")
+            return (PX4_TAKEOFF_EXTRA_S + self.value("MPC_TKO_RAMP_T") + low
+                    / self.value("MPC_TKO_SPEED") + max(altitude_m - low, 0.0) / up
+                    + up / self.value("MPC_ACC_HOR"))
+        up = self.value("WPNAV_SPEED_UP")
+        return ARDUPILOT_TAKEOFF_EXTRA_S + altitude_m / up + up / self.value("WPNAV_ACCEL_Z")
+
+    def landing_s(self, altitude_m: float) -> float:
+        """From hovering at ``altitude_m`` above the landing point to disarmed."""
+        if self.firmware == "px4":
+            slow = min(altitude_m, self.value("MPC_LAND_ALT1"))
+            return (max(altitude_m - slow, 0.0) / self.value("MPC_Z_V_AUTO_DN")
+                    + slow / self.value("MPC_LAND_SPEED") + PX4_TOUCHDOWN_S)
+        slow = min(altitude_m, self.value("LAND_ALT_LOW"))
+        fast = self.value("LAND_SPEED_HIGH") or self.value("WPNAV_SPEED_DN")
+        return (max(altitude_m - slow, 0.0) / fast + slow / self.value("LAND_SPEED")
+                + ARDUPILOT_TOUCHDOWN_S)
+
+    def return_altitude_m(self, altitude_m: float) -> float:
+        """The altitude an RTL from ``altitude_m`` flies home at (it climbs, never descends)."""
+        name = "RTL_RETURN_ALT" if self.firmware == "px4" else "RTL_ALT"
+        return max(altitude_m, self.value(name))
+
+    @cached_property
+    def climb_rate_m_s(self) -> float:
+        """The climb rate of automatic flight above the take-off's slow first metres."""
+        return self.value("MPC_Z_V_AUTO_UP" if self.firmware == "px4" else "WPNAV_SPEED_UP")
+
+    def rtl_s(self, distance_m: float, altitude_m: float) -> float:
+        """An RTL from ``distance_m`` away at ``altitude_m``: climb, fly home, land."""
+        top = self.return_altitude_m(altitude_m)
+        climb = (top - altitude_m) / self.climb_rate_m_s
+        home = FlightModel(self.firmware, self.rtl_speed_m_s, self.params)
+        leg = float(home.leg_times(np.array([[0.0, 0.0], [distance_m, 0.0]])).sum())
+        if self.firmware == "px4":
+            low = min(top, self.value("RTL_DESCEND_ALT"))
+            descent = (top - low) / self.value("MPC_Z_V_AUTO_DN")
+            return climb + leg + descent + self.landing_s(low)
+        return climb + leg + self.value("RTL_LOIT_TIME") + self.landing_s(top)
+
+    @cached_property
+    def rtl_speed_m_s(self) -> float:
+        """The speed an RTL flies home at: PX4's MPC_XY_CRUISE, ArduPilot's RTL_SPEED
+        (0: WPNAV_SPEED)."""
+        if self.firmware == "px4":
+            return self.value("MPC_XY_CRUISE")
+        return self.value("RTL_SPEED") or self.value("WPNAV_SPEED")
+
+    def sortie_legs(self, points: np.ndarray, end: str) -> np.ndarray:
+        """Seconds of each horizontal leg of a sortie over ``points``, home first and last.
+
+        ``land``: the vehicle stops at the last waypoint and flies to home from rest;
+        ``rtl``: it stops at the last waypoint and the last leg is the RTL's (timed by
+        :meth:`rtl_s`, so not here); ``loiter``: it flies on to home, the last waypoint.
+        """
+        points = np.asarray(points, float).reshape(-1, 2)
+        if end == "loiter" or len(points) < 3:
+            return self.leg_times(points)
+        legs = self.leg_times(points[:-1])
+        if end == "rtl":
+            return legs
+        return np.concatenate([legs, self.leg_times(points[-2:])])
+
+    def sortie_time(self, points: np.ndarray, altitude_m: float, end: str) -> SortieTime:
+        """A sortie over the horizontal polyline ``points``, home first and last (see
+        :meth:`sortie_legs`). ``loiter`` counts the landing too, since the battery has to
+        bring the vehicle down after the hold."""
+        points = np.asarray(points, float).reshape(-1, 2)
+        legs = float(self.sortie_legs(points, end).sum())
+        if end == "rtl" and len(points) >= 3:
+            landing = self.rtl_s(float(np.hypot(*(points[-1] - points[-2]))), altitude_m)
+        else:
+            landing = self.landing_s(altitude_m)
+        return SortieTime(self.takeoff_s(altitude_m), legs, landing)
