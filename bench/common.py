@@ -17,7 +17,7 @@ import shapely
 
 from chaosmission.coverage import cover
 from chaosmission.decomposition import Rect, SubRegion
-from chaosmission.metrics import cumulative_length, legs_reaching, path_length
+from chaosmission.metrics import cumulative_length, cumulative_time, legs_reaching, path_length
 from chaosmission.pipeline import Plan, PlanSettings, plan_field
 from chaosmission.projection import LocalField, LocalFrame
 from chaosmission.routing import route
@@ -87,6 +87,26 @@ def lengths_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = 
         home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
             uv[0]]
         back = path_length(np.vstack([uv[leg + 1], home]))
+        out.append((float(ends[leg]) + back) / ideal)
+    return out
+
+
+def times_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = True
+                    ) -> list[float]:
+    """Per level, the modelled flight time until it is reached plus the safe leg home from
+    there (see :func:`lengths_to_levels`), as a multiple of A / (w V): the lawnmower ideal
+    flown at the cruise speed without a corner (nan where the path never reaches it)."""
+    grid, swath, model = plan.grid, plan.settings.swath_m, plan.settings.flight_model
+    ends = cumulative_time(uv, model)[1:]
+    ideal = grid.free_area_m2 / swath / model.cruise_m_s
+    out = []
+    for leg in legs_reaching(grid, uv, swath, levels):
+        if leg is None:
+            out.append(math.nan)
+            continue
+        home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
+            uv[0]]
+        back = float(model.leg_times(np.vstack([uv[leg + 1], home])).sum())
         out.append((float(ends[leg]) + back) / ideal)
     return out
 

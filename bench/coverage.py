@@ -1,9 +1,14 @@
-"""Coverage per metre: path length needed for 90/95/99 % coverage, as a multiple of the
-lawnmower ideal A / w, for the lawnmower, random straight lines (Koopman's formula), the
+"""Coverage per metre and per flight second: the path length and the flight time needed for
+90/95/99 % coverage, for the lawnmower, random straight lines (Koopman's formula), the
 paper's method, uniform random waypoints and the default (guided) method, side by side.
 
-Lengths count everything a drone flies: transitions, perimeter laps, the completion phase
-and the safe leg home from where the level is reached. Medians over seeds.
+Lengths are multiples of the lawnmower ideal A / w; times are multiples of A / (w V), that
+ideal flown at the cruise speed V without a single corner. Times come from the default
+firmware's flight model (PX4, 8 m/s; chaosmission.flight_model), which counts every
+corner. Both count everything a drone flies: transitions, perimeter laps, the completion
+phase and the safe leg home from where the level is reached. ``guided`` is the default
+method, whose candidates are scored by new coverage per modelled second; ``guided/m`` the
+same method scoring them per metre, as it did before. Medians over seeds.
 
     python bench/coverage.py                 # square (20 seeds), missions/ and random fields
     python bench/coverage.py --quick         # fewer seeds
@@ -34,6 +39,7 @@ from common import (  # noqa: E402
     plan,
     random_case,
     square_case,
+    times_to_levels,
     uniform_path,
     write_csv,
 )
@@ -66,33 +72,44 @@ def cut_at(uv: np.ndarray, length: float) -> np.ndarray:
     return uv[: int(np.searchsorted(ends, length)) + 1]
 
 
+METHODS = ("lawnmower", "paper", "uniform", "guided", "guided/m")
+
+
 def measure_case(case: Case, seeds: int) -> list[dict]:
-    """Median lengths to each level for every method on one case."""
-    results: dict[str, list[list[float]]] = {m: [] for m in ("lawnmower", "paper", "uniform",
-                                                              "guided")}
+    """Median lengths and times to each level for every method on one case."""
+    lengths: dict[str, list[list[float]]] = {m: [] for m in METHODS}
+    times: dict[str, list[list[float]]] = {m: [] for m in METHODS}
     completion: list[float] = []
+
+    def add(method: str, planned, uv: np.ndarray, routed: bool = True) -> None:
+        lengths[method].append(lengths_to_levels(planned, uv, routed=routed))
+        times[method].append(times_to_levels(planned, uv, routed=routed))
+
     for seed in range(seeds):
         n1, cut = baseline_n1(case, seed)
         paper = plan(case, method="paper", decomposition="paper", n1=n1, seed=seed)
-        results["paper"].append(lengths_to_levels(paper, cut_at(paper.path.uv, cut)))
-        results["uniform"].append(lengths_to_levels(
-            paper, cut_at(uniform_path(paper, n1, seed), cut)))
+        add("paper", paper, cut_at(paper.path.uv, cut))
+        add("uniform", paper, cut_at(uniform_path(paper, n1, seed), cut))
         if seed == 0:
-            results["lawnmower"].append(lengths_to_levels(paper, lawnmower_path(paper),
-                                                          routed=False))
-        guided = plan(case, seed=seed, until_coverage=0.995)
-        results["guided"].append(lengths_to_levels(guided, guided.path.uv))
-        legs = leg_lengths(guided.path.uv)
-        completion.append(float(legs[guided.path.kind[1:] == COMPLETION].sum() / legs.sum()))
-    rows = [{"case": case.name, "method": "koopman", "seeds": 0,
-             **{f"L{round(lv * 100)}": koopman(lv) for lv in LEVELS}, "completion_share": ""}]
-    for method, values in results.items():
-        median = np.nanmedian(np.array(values), axis=0) if values else [math.nan] * 3
-        rows.append({"case": case.name, "method": method, "seeds": len(values),
-                     **{f"L{round(lv * 100)}": float(m) for lv, m in zip(LEVELS, median,
-                                                                          strict=True)},
-                     "completion_share": float(np.median(completion)) if method == "guided"
-                     else ""})
+            add("lawnmower", paper, lawnmower_path(paper), routed=False)
+        for method, choose_by in (("guided", "seconds"), ("guided/m", "metres")):
+            guided = plan(case, seed=seed, until_coverage=0.995, choose_by=choose_by)
+            add(method, guided, guided.path.uv)
+            if method == "guided":
+                legs = leg_lengths(guided.path.uv)
+                completion.append(float(legs[guided.path.kind[1:] == COMPLETION].sum()
+                                        / legs.sum()))
+    koopman_row = {f"L{round(lv * 100)}": koopman(lv) for lv in LEVELS}
+    rows = [{"case": case.name, "method": "koopman", "seeds": 0, **koopman_row,
+             **{f"T{round(lv * 100)}": math.nan for lv in LEVELS}, "completion_share": ""}]
+    for method in METHODS:
+        row = {"case": case.name, "method": method, "seeds": len(lengths[method])}
+        for prefix, values in (("L", lengths[method]), ("T", times[method])):
+            median = np.nanmedian(np.array(values), axis=0) if values else [math.nan] * 3
+            row.update({f"{prefix}{round(lv * 100)}": float(m)
+                        for lv, m in zip(LEVELS, median, strict=True)})
+        row["completion_share"] = float(np.median(completion)) if method == "guided" else ""
+        rows.append(row)
     return rows
 
 
@@ -108,7 +125,7 @@ def fmt(value) -> str:
     """A table cell: lengths as multiples, nan as 'not reached'."""
     if value == "":
         return ""
-    return "not reached" if math.isnan(value) else f"{value:.2f}"
+    return "-" if math.isnan(value) else f"{value:.2f}"
 
 
 def main() -> None:
@@ -123,11 +140,14 @@ def main() -> None:
         case_rows = measure_case(case, seeds)
         rows += case_rows
         print(f"\n{case.name} (swath {case.swath_m:g} m, {seeds} seeds, "
-              f"{time.perf_counter() - start:.0f} s): length / (A/w) to reach")
-        print(f"  {'method':10} {'90 %':>12} {'95 %':>12} {'99 %':>12}  completion share")
+              f"{time.perf_counter() - start:.0f} s): length / (A/w) and flight time / "
+              "(A/(w V)) to reach")
+        print(f"  {'method':10} {'L90':>8} {'L95':>8} {'L99':>8}   {'T90':>8} {'T95':>8} "
+              f"{'T99':>8}  completion share")
         for r in case_rows:
-            print(f"  {r['method']:10} {fmt(r['L90']):>12} {fmt(r['L95']):>12} "
-                  f"{fmt(r['L99']):>12}  {fmt(r['completion_share'])}")
+            print(f"  {r['method']:10} {fmt(r['L90']):>8} {fmt(r['L95']):>8} "
+                  f"{fmt(r['L99']):>8}   {fmt(r['T90']):>8} {fmt(r['T95']):>8} "
+                  f"{fmt(r['T99']):>8}  {fmt(r['completion_share'])}")
     write_csv(args.csv, rows)
 
 

@@ -25,7 +25,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -50,7 +50,8 @@ ARDUCOPTER_GUIDED = 4
 
 @dataclass(frozen=True)
 class FlightRecord:
-    """What the vehicle reported: positions with its own clock, and when it was armed."""
+    """What the vehicle reported: positions with its own clock, when it was armed and
+    disarmed, and when it first reported each mission item reached (by seq)."""
 
     time_s: np.ndarray
     lat: np.ndarray
@@ -58,6 +59,7 @@ class FlightRecord:
     alt_m: np.ndarray
     armed_s: float
     disarmed_s: float
+    reached_s: dict[int, float] = field(default_factory=dict)
 
     @property
     def flown_s(self) -> float:
@@ -114,11 +116,12 @@ class _Recorder:
         self.armed = False
         self.armed_s = math.nan
         self.disarmed_s = math.nan
+        self.reached_s: dict[int, float] = {}
         self._tasks: list[asyncio.Task[None]] = []
 
     def start(self) -> None:
         self._tasks = [asyncio.create_task(self._listen(name))
-                       for name in ("GLOBAL_POSITION_INT", "HEARTBEAT")]
+                       for name in ("GLOBAL_POSITION_INT", "HEARTBEAT", "MISSION_ITEM_REACHED")]
 
     async def stop(self) -> None:
         for task in self._tasks:
@@ -137,6 +140,9 @@ class _Recorder:
                 self.rows.append((self.clock_s, fields["lat"] / 1e7, fields["lon"] / 1e7,
                                   fields["relative_alt"] / 1000.0))
             return
+        if name == "MISSION_ITEM_REACHED":
+            self.reached_s.setdefault(int(fields["seq"]), self.clock_s)
+            return
         armed = bool(fields["base_mode"] & MAV.MAV_MODE_FLAG_SAFETY_ARMED)
         if armed and not self.armed and math.isnan(self.armed_s):
             self.armed_s = self.clock_s
@@ -147,7 +153,7 @@ class _Recorder:
     def record(self) -> FlightRecord:
         rows = np.array(self.rows, float).reshape(-1, 4)
         return FlightRecord(rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3], self.armed_s,
-                            self.disarmed_s)
+                            self.disarmed_s, dict(self.reached_s))
 
 
 async def fly_sortie(vehicle: VehicleSession, firmware: str, limit_s: float,

@@ -47,6 +47,12 @@ import numpy as np
 
 FIRMWARES = ("px4", "ardupilot")
 _BISECTIONS = 40
+#: The turn "angle" at a leg end where the vehicle is at rest (take-off, landing), not at a
+#: corner. A reversal (180 degrees) is a corner: the vehicle turns about there.
+REST = math.nan
+#: Passes that carry each PX4 leg's exit speed into the next (short legs cannot reach the
+#: corner speed the next one would start from).
+_CHAIN_PASSES = 3
 
 
 @dataclass(frozen=True)
@@ -118,15 +124,18 @@ FIRMWARE_PARAMETERS: dict[str, dict[str, FirmwareParameter]] = {
 
 # Constants measured in SITL (PX4 v1.15 SIH, ArduCopter 4.7-dev, default parameters, at 5
 # and 8 m/s; the fit is ``python bench/sitl_flights.py --fit``). PX4: on top of the
-# trajectory's own time, every leg that starts at a corner costs PX4_WAYPOINT_S, the turn
-# there PX4_TURN_S_PER_DEG per degree (at MPC_YAWRAUTO_MAX = 45 deg/s), and a leg with t
-# seconds at cruise PX4_LAG_S * (1 - exp(-(t - PX4_LAG_AFTER_S) / PX4_LAG_TAU_S)) for the
-# velocity loop catching up with the trajectory (its P/I time constant); all three grow
-# with the cruise speed, in proportion to it from PX4_FIT_SPEED_M_S.
+# trajectory's own time, with s = cruise speed / PX4_FIT_SPEED_M_S, every leg that starts
+# at a corner costs PX4_CORNER_S + PX4_CORNER_FAST_S * s (at speed the vehicle rounds the
+# corner, shorter than the planned one), the turn there PX4_TURN_S_PER_DEG * s per degree
+# (at MPC_YAWRAUTO_MAX = 45 deg/s), and a leg with t seconds at cruise PX4_LAG_S * s *
+# (1 - exp(-(t - PX4_LAG_AFTER_S) / PX4_LAG_TAU_S)) for the velocity loop catching up with
+# the trajectory (its P/I time constant). Towards low speeds the fitted terms tend to a
+# small positive cost per corner, never to a gain.
 PX4_FIT_SPEED_M_S = 8.0
-PX4_WAYPOINT_S = -0.333
-PX4_TURN_S_PER_DEG = 0.020
-PX4_LAG_S = 1.669
+PX4_CORNER_S = 0.987
+PX4_CORNER_FAST_S = -1.486
+PX4_TURN_S_PER_DEG = 0.022
+PX4_LAG_S = 1.297
 PX4_LAG_TAU_S = 4.5
 PX4_LAG_AFTER_S = 3.0
 ARDUPILOT_WAYPOINT_S = 0.35
@@ -214,8 +223,8 @@ class FlightModel:
             return np.zeros(0)
         lengths = np.hypot(*np.diff(points, axis=0).T)
         turns = turn_angles(points)
-        start = np.concatenate([[180.0], turns])
-        end = np.concatenate([turns, [180.0]])
+        start = np.concatenate([[REST], turns])
+        end = np.concatenate([turns, [REST]])
         return self._legs(lengths, start, end, chained=True)
 
     def candidate_times(self, start: tuple[float, float], previous: tuple[float, float] | None,
@@ -227,7 +236,7 @@ class FlightModel:
         delta = ends - np.asarray(start, float)
         lengths = np.hypot(delta[:, 0], delta[:, 1])
         if previous is None or math.dist(previous, start) < 1e-9:
-            turn = np.full(len(ends), 180.0)
+            turn = np.full(len(ends), REST)
         else:
             incoming = math.atan2(start[1] - previous[1], start[0] - previous[0])
             outgoing = np.arctan2(delta[:, 1], delta[:, 0])
@@ -237,8 +246,10 @@ class FlightModel:
 
     def _legs(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
               chained: bool = False) -> np.ndarray:
+        """Leg times; ``start_turn``/``end_turn`` are the heading changes at either end
+        (:data:`REST` where the vehicle is at rest); ``chained`` for consecutive legs."""
         if self.firmware == "px4":
-            return self._px4_legs(lengths, start_turn, end_turn)
+            return self._px4_legs(lengths, start_turn, end_turn, chained)
         return self._ardupilot_legs(lengths, start_turn, end_turn, chained)
 
     def _px4_corner_speed(self, turn_deg: np.ndarray) -> np.ndarray:
@@ -248,65 +259,96 @@ class FlightModel:
         return np.minimum(self.cruise_m_s,
                           np.sqrt(accel * self.acceptance_radius_m * np.tan(alpha / 2.0)))
 
-    def _px4_legs(self, lengths: np.ndarray, start_turn: np.ndarray,
-                  end_turn: np.ndarray) -> np.ndarray:
-        base, corner, turn, lag = self.px4_terms(lengths, start_turn, end_turn)
-        return base + PX4_WAYPOINT_S * corner + PX4_TURN_S_PER_DEG * turn + PX4_LAG_S * lag
+    def _px4_legs(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
+                  chained: bool = False) -> np.ndarray:
+        """Consecutive legs pass on the speed each really reached: a short leg may end
+        below the next corner's speed."""
+        exit_speed = None
+        for _ in range(_CHAIN_PASSES if chained and len(lengths) > 1 else 1):
+            cap = None if exit_speed is None else np.concatenate([[0.0], exit_speed[:-1]])
+            (base, corner, fast, turn, lag), exit_speed = self._px4_profile(
+                lengths, start_turn, end_turn, cap)
+        return (base + PX4_CORNER_S * corner + PX4_CORNER_FAST_S * fast
+                + PX4_TURN_S_PER_DEG * turn + PX4_LAG_S * lag)
 
     def px4_terms(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """PX4 leg times without the fitted terms, and the fitted terms' factors, each in
-        proportion to the cruise speed (from PX4_FIT_SPEED_M_S): 1 for a leg that starts
-        at a corner, the turn there (degrees, scaled to MPC_YAWRAUTO_MAX = 45), and the
-        share of the velocity loop's lag the leg sees.
+                  ) -> tuple[np.ndarray, ...]:
+        """PX4 leg times without the fitted terms, and the fitted terms' factors
+        (consecutive legs): 1 for a leg that starts at a corner; then, in proportion to the
+        cruise speed (from PX4_FIT_SPEED_M_S), the same, the turn there (degrees, scaled to
+        MPC_YAWRAUTO_MAX = 45) and the share of the velocity loop's lag the leg sees."""
+        exit_speed = None
+        for _ in range(_CHAIN_PASSES if len(lengths) > 1 else 1):
+            cap = None if exit_speed is None else np.concatenate([[0.0], exit_speed[:-1]])
+            terms, exit_speed = self._px4_profile(lengths, start_turn, end_turn, cap)
+        return terms
 
-        The trajectory accelerates from the speed left after the last corner, cruises, and
-        brakes along the braking curve to the switch point NAV_ACC_RAD before the next
-        corner (or to rest at the leg's end)."""
+    def _px4_profile(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
+                     entry_cap: np.ndarray | None):
+        """One pass over the legs: the trajectory accelerates from the speed left after
+        the last corner (at most ``entry_cap``), cruises, and brakes along the braking
+        curve to the switch point NAV_ACC_RAD before the next corner. Returns the terms
+        of :meth:`px4_terms` and each leg's speed at its switch point."""
         v_max, accel, jerk = self.cruise_m_s, self.value("MPC_ACC_HOR"), self.value("MPC_JERK_AUTO")
         radius = self.acceptance_radius_m
         b = 4.0 * accel * accel / jerk  # braking curve: v^2 + b v = 2 a d + c^2
-        at_corner = start_turn < 180.0
-        end_rest = end_turn >= 180.0
+        at_corner = ~np.isnan(start_turn)
+        start = np.nan_to_num(start_turn, nan=180.0)
+        end = np.nan_to_num(end_turn, nan=180.0)
 
         def curve_speed(distance: np.ndarray, corner: np.ndarray) -> np.ndarray:
             root = np.sqrt(b * b + 8.0 * accel * np.maximum(distance, 0.0) + 4.0 * corner**2)
             return np.maximum(corner, 0.5 * (root - b))
 
-        corner_out = np.where(end_rest, 0.0, self._px4_corner_speed(end_turn))
-        corner_in = np.where(at_corner, self._px4_corner_speed(start_turn), 0.0)
+        corner_out = self._px4_corner_speed(end)
         # Speed when the previous waypoint was switched, carried into the new direction.
-        carried = curve_speed(np.full_like(lengths, radius), corner_in) * np.maximum(
-            np.cos(np.radians(start_turn)), 0.0)
-        entry = np.where(at_corner, np.minimum(carried, v_max), 0.0)
+        carried = curve_speed(np.full_like(lengths, radius), self._px4_corner_speed(start))
+        if entry_cap is not None:
+            carried = np.minimum(carried, entry_cap)
+        entry = np.where(at_corner, np.minimum(carried, v_max) * np.maximum(
+            np.cos(np.radians(start)), 0.0), 0.0)
         # The switch came NAV_ACC_RAD before the previous waypoint: that much of the corner
-        # is cut (law of cosines), and this leg ends as far before its own end waypoint.
-        from_switch = np.where(at_corner, np.sqrt(
-            lengths**2 + radius**2 + 2.0 * lengths * radius * np.cos(np.radians(start_turn))),
+        # is cut (law of cosines), and this leg ends as far before its own end waypoint (a
+        # stop too counts as reached there).
+        from_switch = np.where(at_corner, np.sqrt(np.maximum(
+            lengths**2 + radius**2 + 2.0 * lengths * radius * np.cos(np.radians(start)), 0.0)),
             lengths)
-        stop = np.full_like(lengths, radius)  # a stop, too, is reached NAV_ACC_RAD before
+        stop = np.full_like(lengths, radius)
+        travel = np.maximum(from_switch - stop, 0.0)
+
+        # The braking curve is clipped below at the corner speed, so the switch speed is
+        # v_switch = max(corner, curve at NAV_ACC_RAD); braking starts where the curve meets
+        # the leg's peak, and if the curve reaches the corner speed before the switch point,
+        # the rest is flown at that speed.
+        switch = np.minimum(curve_speed(stop, corner_out), v_max)
+        unclipped_m = np.maximum(b * switch / (2.0 * accel) + (switch**2 - corner_out**2)
+                                 / (2.0 * accel) - stop, 0.0)
 
         def brake_from(v: np.ndarray) -> np.ndarray:
-            return np.maximum((v * v + b * v - corner_out**2) / (2.0 * accel), stop) - stop
+            reach = (v * v + b * v - corner_out**2) / (2.0 * accel) - stop
+            return np.where(v > switch, np.maximum(reach, 0.0), 0.0)
 
         def needed(peak: np.ndarray) -> np.ndarray:
             return (entry + peak) / 2.0 * _ramp_s(peak - entry, accel, jerk) + brake_from(peak)
 
         low, high = entry.copy(), np.full_like(entry, v_max)
-        reaches = needed(high) <= from_switch
+        reaches = needed(high) <= travel
         for _ in range(_BISECTIONS):
             middle = (low + high) / 2.0
-            over = needed(middle) > from_switch
+            over = needed(middle) > travel
             high, low = np.where(over, middle, high), np.where(over, low, middle)
         peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
-        final = np.clip(curve_speed(stop, corner_out), 1e-3, peak)
-        braking = (peak - final) / accel + b / (2.0 * accel) * np.log(peak / final)
-        cruising = np.maximum(from_switch - needed(peak), 0.0) / peak
+        final = np.clip(switch, 1e-3, peak)
+        braking = np.where(peak > final, (peak - final) / accel + b / (2.0 * accel)
+                           * np.log(peak / final) + np.where(peak > switch, unclipped_m, 0.0)
+                           / final, 0.0)
+        cruising = np.maximum(travel - needed(peak), 0.0) / peak
         base = _ramp_s(peak - entry, accel, jerk) + cruising + braking
-        scale = v_max / PX4_FIT_SPEED_M_S
         lag = 1.0 - np.exp(-np.maximum(cruising - PX4_LAG_AFTER_S, 0.0) / PX4_LAG_TAU_S)
-        turn = np.where(at_corner, start_turn * 45.0 / self.value("MPC_YAWRAUTO_MAX"), 0.0)
-        return base, at_corner * scale, turn * scale, lag * scale
+        turn = np.where(at_corner, start * 45.0 / self.value("MPC_YAWRAUTO_MAX"), 0.0)
+        corner = at_corner.astype(float)
+        scale = v_max / PX4_FIT_SPEED_M_S
+        return (base, corner, corner * scale, turn * scale, lag * scale), final
 
     def _ardupilot_legs(self, lengths: np.ndarray, start_turn: np.ndarray,
                         end_turn: np.ndarray, chained: bool) -> np.ndarray:
@@ -334,13 +376,13 @@ class FlightModel:
             start_blend = self._ardupilot_blend(start_turn, ramp_s)
             end_blend = self._ardupilot_blend(end_turn, ramp_s)
         return rest_to_rest - (start_blend + end_blend) / 2.0 + ARDUPILOT_WAYPOINT_S * (
-            start_turn < 180.0)
+            ~np.isnan(start_turn))
 
     def _ardupilot_blend(self, turn_deg: np.ndarray, longest: np.ndarray) -> np.ndarray:
         """The overlap of two legs at a corner (SCurve::advance_target_along_track): the
         longest tau for which, tau / 2 into the blend, the two legs' summed position offset
         stays within WPNAV_RADIUS, their summed speed below the cruise speed and their
-        summed acceleration below WPNAV_ACCEL_C. 0 for a stop."""
+        summed acceleration below WPNAV_ACCEL_C. 0 at rest (:data:`REST`)."""
         accel, jerk = self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
         corner_accel = self.value("WPNAV_ACCEL_C") or 2.0 * accel
         half = np.radians(turn_deg) / 2.0
@@ -366,7 +408,7 @@ class FlightModel:
             middle = (low + high) / 2.0
             ok = fits(middle)
             low, high = np.where(ok, middle, low), np.where(ok, high, middle)
-        return np.where(turn_deg >= 180.0, 0.0, np.where(whole, longest, low))
+        return np.where(np.isnan(turn_deg), 0.0, np.where(whole, longest, low))
 
     # -- vertical phases and whole sorties -----------------------------------------------
 

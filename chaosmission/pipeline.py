@@ -53,7 +53,9 @@ class PlanSettings:
     covering procedure as written). ``complete`` adds the completion phase; None adds it
     when ``until_coverage`` is set, so that the goal is always reached. ``firmware`` and
     ``speed_m_s`` choose the flight model (:mod:`chaosmission.flight_model`) the guided
-    choice and the flight-time figures use. ``tracking_allowance_m`` is added to both
+    choice and the flight-time figures use; ``choose_by`` "seconds" (default) scores the
+    guided candidates by new coverage per modelled second, "metres" per metre of path (the
+    earlier rule, kept for comparison in bench/coverage.py). ``tracking_allowance_m`` is added to both
     margins while planning, for the vehicle's own excursion from the planned line (corner
     cutting and overshoot); the CLI sets it per firmware (``tracking_allowance``), the
     library leaves it at 0, so that a path is planned on the margins as given.
@@ -80,6 +82,7 @@ class PlanSettings:
     speed_m_s: float = 8.0
     firmware: str = "px4"
     tracking_allowance_m: float = 0.0
+    choose_by: str = "seconds"
 
     @property
     def fence_clearance_m(self) -> float:
@@ -208,10 +211,13 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
         return PaperPolicy(settings.k)
     if settings.method != "guided":
         raise PlanningError(f"method must be 'guided' or 'paper', got {settings.method!r}")
+    if settings.choose_by not in ("seconds", "metres"):
+        raise PlanningError(f"choose_by must be 'seconds' or 'metres', got {settings.choose_by!r}")
     return GuidedPolicy(grid, settings.swath_m, key_from_seed(seed), settings.candidates,
                         settings.k, settings.perimeter, settings.until_coverage,
                         accept_share=settings.accept_share,
-                        flight_model=settings.flight_model)
+                        flight_model=settings.flight_model if settings.choose_by == "seconds"
+                        else None)
 
 
 def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:

@@ -17,8 +17,8 @@ The rules (names are each firmware's own):
 * circle fence (ArduPilot, when enabled with bit 2): ``FENCE_RADIUS`` beyond the sortie's
   farthest point from home, plus ``FENCE_MARGIN`` and the plan's tracking allowance;
   PX4 ``GF_MAX_HOR_DIST`` likewise, or 0 (off).
-* altitude fence: ArduPilot ``FENCE_ALT_MAX`` (bit 1) and PX4 ``GF_MAX_VER_DIST`` (or 0)
-  above the highest altitude the sortie or an RTL from it reaches.
+* altitude fence: ArduPilot ``FENCE_ALT_MAX`` (bit 1, plus ``FENCE_MARGIN``) and PX4
+  ``GF_MAX_VER_DIST`` (or 0) at least the sortie's altitude.
 * PX4 ``MIS_DIST_1WP``: PX4 refuses a mission whose first waypoint is farther from home
   (0 or less: off).
 * speed: PX4 ``MPC_XY_VEL_MAX`` at least the planned speed (PX4 caps DO_CHANGE_SPEED by
@@ -134,25 +134,20 @@ def _distance_fences(needs: SortieNeeds, get: Callable[[str], float]) -> Iterabl
             yield _at_least("FENCE_RADIUS", reach, f"the sortie flies {needs.farthest_m:.0f} m "
                             "from home; the circle fence would abort it into RTL", "m", 1.0)
         if fences & FENCE_ALT_MAX_BIT:
-            yield _at_least("FENCE_ALT_MAX", _top_altitude(needs, get) + margin,
+            yield _at_least("FENCE_ALT_MAX", needs.altitude_m + margin,
                             "the altitude fence would abort the sortie", "m", 1.0)
         return
     yield _at_least("GF_MAX_HOR_DIST", needs.farthest_m + needs.tracking_allowance_m,
                     f"the sortie flies {needs.farthest_m:.0f} m from home; the distance "
                     "limit would stop it", "m", 1.0, zero_is_off=True)
-    yield _at_least("GF_MAX_VER_DIST", _top_altitude(needs, get),
+    yield _at_least("GF_MAX_VER_DIST", needs.altitude_m,
                     "the altitude limit would stop the sortie", "m", 1.0, zero_is_off=True)
 
 
-def _top_altitude(needs: SortieNeeds, get: Callable[[str], float]) -> float:
-    """The highest the sortie goes, and an RTL from it (which climbs to the return altitude)."""
-    name = "RTL_RETURN_ALT" if needs.firmware == "px4" else "RTL_ALT"
-    scale = FIRMWARE_PARAMETERS[needs.firmware][name].si_per_unit
-    return max(needs.altitude_m, get(name) * scale)
-
-
 def _return_altitude(needs: SortieNeeds, get: Callable[[str], float]) -> Iterable[Requirement]:
-    """The RTL altitude must fit under the altitude fence, if there is one."""
+    """The RTL altitude must fit under the altitude fence, if there is one: an RTL (the
+    sortie's own end, or a failsafe's) climbs to it before flying home. The fix lowers it
+    to the sortie's altitude rather than raising the operator's ceiling."""
     if needs.firmware == "ardupilot":
         if not (get("FENCE_ENABLE") == 1 and int(get("FENCE_TYPE")) & FENCE_ALT_MAX_BIT):
             return

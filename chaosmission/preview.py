@@ -78,7 +78,8 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
     figure.suptitle(f"{plan.field.source if plan.field else 'field'}: "
                     f"{len(patrol.sorties)} sortie{'' if len(patrol.sorties) == 1 else 's'}, "
                     f"{patrol.total_length_m / 1000:.1f} km, "
-                    f"seed {seed[:12]}{'...' if len(seed) > 12 else ''}")
+                    f"{patrol.total_flight_time_s / 60:.0f} min as {plan.settings.firmware} "
+                    f"flies it, seed {seed[:12]}{'...' if len(seed) > 12 else ''}")
     return figure
 
 

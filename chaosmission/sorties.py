@@ -213,6 +213,12 @@ class _Splitter:
             return math.inf
         return self.limits.budget_km * 1000.0 - flown_m
 
+    @property
+    def _sized_end(self) -> str:
+        """The end a run is sized with: loiter as itself, RTL as the safe leg and a landing
+        (RTL is only used where it fits too, see ``_rtl_fits``)."""
+        return "loiter" if self.settings.end == "loiter" else "land"
+
     def _seconds(self, polyline: list[Point], end_used: str) -> float:
         """Modelled arming-to-disarming time of a sortie over ``polyline`` (home first)."""
         return self.model.sortie_time(np.array(polyline, float), self.settings.altitude_m,
@@ -236,7 +242,7 @@ class _Splitter:
         for last in ends[fits][::-1]:
             polyline = self._polyline(out, start, int(last))
             if (path_length(polyline) <= budget_left
-                    and self._seconds(polyline, "land") <= self.max_time_s
+                    and self._seconds(polyline, self._sized_end) <= self.max_time_s
                     and self._sortie_items(out, start, int(last)) <= self.limits.max_items):
                 return int(last)
         return self._refuse(start, out, budget_left, first)
@@ -253,7 +259,7 @@ class _Splitter:
                 f"budget {self.limits.budget_km:g} km is less than the first sortie's "
                 f"{round_trip_m / 1000:.2f} km round trip to sub-region {region}"
             )
-        round_trip_s = self._seconds(round_trip, "land")
+        round_trip_s = self._seconds(round_trip, self._sized_end)
         if round_trip_s > self.max_time_s:
             raise SortieError(
                 f"sub-region {region} (path waypoint {start}) is {round_trip_m / 1000:.2f} km "

@@ -12,8 +12,8 @@ import pytest
 
 from chaosmission.cli import main
 from chaosmission.commands.fly import coverage_basis, coverage_line
-from chaosmission.flight import FlightRecord
 from chaosmission.commands.upload import Sortie
+from chaosmission.flight import FlightRecord
 from chaosmission.qgc_plan import read_plan
 from chaosmission.sortie_geojson import sortie_path
 from tests.conftest import MISSIONS

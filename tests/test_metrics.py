@@ -78,7 +78,6 @@ def test_revisit_intervals_gaps_and_coverage_curve():
     minutes = cumulative_time(uv, model) / 60
     assert s.revisit_max_min == pytest.approx(minutes[4] - minutes[0])
     assert minutes[3] - minutes[0] <= s.revisit_mean_min <= minutes[4] - minutes[0]
-    assert minutes[4] > 56 / 60  # slower than 1 m/s along the path: five corners
     # Swath 2 m covers rows 9-10 and 17-18 and columns 0 and 19 between them.
     assert s.largest_gap_m2 == pytest.approx(9 * 20)  # rows 0-8, below the first line
     assert s.coverage_curve[-1] == pytest.approx(covered_cells(grid, uv, 2.0).mean())

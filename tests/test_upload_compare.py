@@ -132,3 +132,37 @@ def test_link_timeout_setter_reaches_the_c_library_and_rejects_nonsense() -> Non
                 set_link_timeout(mavsdk, bad)
     finally:
         mavsdk.destroy()
+
+
+def test_ardupilot_hands_back_frameless_items_in_frame_0_and_nav_land_param4_as_its_sign() -> None:
+    """AP_Mission::mission_cmd_to_mavlink_int(): no stored location, no frame; NAV_LAND keeps
+    only loiter_ccw (param4 < 0) and sends back -1 or 1."""
+    speed = replace(waypoint(1), command=MAV.MAV_CMD_DO_CHANGE_SPEED,
+                    frame=MAV.MAV_FRAME_MISSION, x=0, y=0, z=0.0, param2=8.0)
+    land = replace(waypoint(2), command=MAV.MAV_CMD_NAV_LAND, param4=0.0, z=0.0)
+    stage = Stage("mission", MAV.MAV_MISSION_TYPE_MISSION, (waypoint(0), speed, land))
+    ardupilot = [wire(stage.items[0]), replace(wire(speed), frame=MAV.MAV_FRAME_GLOBAL),
+                 replace(wire(land), param4=1.0)]
+    compare_readback(stage, ardupilot, "ardupilot", URL)
+    with pytest.raises(ReadbackMismatch, match="mission item 1 differs: frame is 0"):
+        compare_readback(stage, ardupilot, "px4", URL)
+    with pytest.raises(ReadbackMismatch, match="item 2 differs: param4 is -1.0"):
+        compare_readback(stage, [*ardupilot[:2], replace(wire(land), param4=-1.0)],
+                         "ardupilot", URL)
+    # A positional item's frame is never excused, nor is its position.
+    with pytest.raises(ReadbackMismatch, match="item 0 differs: frame is 0"):
+        compare_readback(stage, [replace(ardupilot[0], frame=MAV.MAV_FRAME_GLOBAL),
+                                 *ardupilot[1:]], "ardupilot", URL)
+    with pytest.raises(ReadbackMismatch, match="item 2 differs: latitude"):
+        compare_readback(stage, [*ardupilot[:2], replace(ardupilot[2], x=land.x + 1)],
+                         "ardupilot", URL)
+
+
+def test_px4_hands_back_fence_and_rally_items_in_the_int_frames() -> None:
+    vertex = replace(waypoint(0), command=MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                     mission_type=MAV.MAV_MISSION_TYPE_FENCE, param1=3.0, param4=0.0)
+    stage = Stage("geofence", MAV.MAV_MISSION_TYPE_FENCE, (vertex,))
+    back = replace(wire(vertex), frame=MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, current=1)
+    compare_readback(stage, [back], "px4", URL)
+    with pytest.raises(ReadbackMismatch, match="frame"):
+        compare_readback(stage, [replace(back, frame=MAV.MAV_FRAME_MISSION)], "px4", URL)

@@ -59,6 +59,9 @@ MAV = mavutil.mavlink
 FIELD_SUFFIXES = (".geojson", ".json")
 DEFAULT_OUT_ROOT = Path("chaosmission-out")
 _SORTIE_NAME = re.compile(r"sortie-(\d+)\.plan")
+#: Rounds of --set-params: enabling ArduPilot's fence brings its circle and altitude fences
+#: into force, which may need setting in turn.
+SET_PARAMS_ROUNDS = 3
 
 Say = Callable[[str], None]
 #: Most items per mission type the vehicle stores (see VehicleSession.upload_verified).
@@ -181,8 +184,10 @@ async def preflight(vehicle: VehicleSession, sortie: Sortie, args: argparse.Name
     names = checked_parameters(facts.firmware)
     values = await vehicle.read_parameters(names)
     problems = check(needs, values)
-    if problems and args.set_params:
-        for problem in problems:
+    for _ in range(SET_PARAMS_ROUNDS if args.set_params else 0):
+        if not problems:
+            break
+        for problem in problems:  # a fix can bring a rule into force: check again after
             got = await vehicle.set_parameter(problem.name, problem.fix)
             say(f"set parameter {problem.name} from {problem.value:g} to {got:g}")
         values = await vehicle.read_parameters(names)

@@ -1,0 +1,265 @@
+"""Fly planned sorties on PX4 and ArduPilot SITL and compare them with what the plan promised.
+
+For every sortie of each field and firmware: plan it (``chaosmission plan``, seed 5),
+start a fresh simulator at the field's home, upload it through the CLI (parameter check
+with --set-params, read-back), fly it (chaosmission.flight) and measure from the vehicle's
+own reports: flown time from arming to disarming against the flight model's estimate, the
+track's closest approach to the fence and the no-fly zones against the margins, and its
+largest distance from the planned line (the excursion the tracking allowance covers).
+
+    python bench/sitl_flights.py                       # farm and random-0, both firmwares
+    python bench/sitl_flights.py --field farm --firmware px4 --sorties 1
+    python bench/sitl_flights.py --fit                 # refit the flight model's constants
+
+``--fit`` flies calibration missions instead (random legs of 5-180 m and turns of 0-180
+degrees in a 680 m box, at 5 and 8 m/s) and fits the constants of
+chaosmission/flight_model.py by least squares on every leg's time, printing them beside the
+module's. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At the
+default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
+bench/out/sitl_flights.csv (or sitl_fit.csv).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import io
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from common import REPO, random_case, write_csv  # noqa: E402
+
+import chaosmission.flight_model as fm  # noqa: E402
+from chaosmission.cli import main as cli  # noqa: E402
+from chaosmission.fence import fence_items, rally_items  # noqa: E402
+from chaosmission.flight import FlightRecord, fly_sortie  # noqa: E402
+from chaosmission.items import MAV, MissionBundle  # noqa: E402
+from chaosmission.mission import MissionSettings, build_mission  # noqa: E402
+from chaosmission.preflight import bundle_time, mission_facts  # noqa: E402
+from chaosmission.projection import LocalField, LocalFrame  # noqa: E402
+from chaosmission.qgc_plan import read_plan, write_plan  # noqa: E402
+from chaosmission.sortie_geojson import sortie_path  # noqa: E402
+from chaosmission.upload import LinkSettings, open_vehicle  # noqa: E402
+from tests.sitl import HAVE_ARDUPILOT, HAVE_PX4, simulator  # noqa: E402
+
+OUT = REPO / "bench" / "out"
+HOME_ALT_M = 488.0
+FIELDS = ("farm", "random-0")
+
+
+def field_file(name: str) -> Path:
+    """The field as a file: missions/<name>.geojson, or a random case written as GeoJSON."""
+    if name != "random-0":
+        return REPO / "missions" / f"{name}.geojson"
+    case = random_case(0)
+    local: LocalField = case.field  # type: ignore[assignment]
+    frame = local.frame
+    features = [{"type": "Feature", "properties": {"role": "geofence"},
+                 "geometry": shapely.geometry.mapping(frame.geometry_to_geo(local.geofence))}]
+    features += [{"type": "Feature", "properties": {"role": "nofly"},
+                  "geometry": shapely.geometry.mapping(frame.geometry_to_geo(zone))}
+                 for zone in local.nofly]
+    lon, lat = frame.to_geo(np.array([local.home[0]]), np.array([local.home[1]]))
+    features.append({"type": "Feature", "properties": {"role": "home"},
+                     "geometry": {"type": "Point", "coordinates": [float(lon[0]),
+                                                                   float(lat[0])]}})
+    path = OUT / "random-0.geojson"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def quietly(argv: list[str]) -> tuple[int, str]:
+    """Run the CLI, keeping its output for the log."""
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
+        code = cli(argv)
+    return code, out.getvalue()
+
+
+async def fly(url: str, bundle: MissionBundle, limit_s: float) -> FlightRecord:
+    """Connect and fly the uploaded sortie."""
+    async with open_vehicle(LinkSettings(url, connect_timeout_s=60.0)) as vehicle:
+        return await fly_sortie(vehicle, bundle.firmware, limit_s)
+
+
+def upload_and_fly(plan: Path, speedup: float) -> FlightRecord:
+    """A fresh simulator at the sortie's home; upload through the CLI, then fly."""
+    bundle = read_plan(plan)
+    home = (bundle.home[0], bundle.home[1], HOME_ALT_M)
+    estimate = bundle_time(mission_facts(bundle)).total_s
+    with simulator(bundle.firmware, home, speedup) as sim:
+        code, log = quietly(["upload", str(plan), "--connection", sim.url, "--set-params",
+                             "--connect-timeout-s", "60", "--quiet"])
+        if code != 0:
+            raise RuntimeError(f"upload of {plan} failed ({code}): {log}")
+        return asyncio.run(fly(sim.url, bundle, 120.0 + 3.0 * estimate / speedup))
+
+
+def excursion_m(bundle: MissionBundle, record: FlightRecord) -> float:
+    """The flown track's largest distance from the planned line, above 5 m."""
+    frame = LocalFrame(lon0=bundle.home[1], lat0=bundle.home[0])
+    lat, lon = np.array(sortie_path(bundle)).T
+    line = shapely.LineString(np.column_stack(frame.to_local(lon, lat)))
+    x, y = frame.to_local(record.lon, record.lat)
+    airborne = record.alt_m > 5.0
+    return float(shapely.distance(shapely.points(x[airborne], y[airborne]), line).max())
+
+
+def measure(field: str, firmware: str, sorties: int | None, speedup: float) -> list[dict]:
+    """Fly every sortie (or the first ``sorties``) of one field on one firmware."""
+    folder = OUT / "sitl" / f"{field}-{firmware}"
+    code, log = quietly(["plan", str(field_file(field)), "--seed", "5", "--firmware",
+                         firmware, "--out", str(folder)])
+    if code != 0:
+        raise RuntimeError(log)
+    report = json.loads((folder / "report.json").read_text())
+    rows = []
+    for entry in report["sorties"][:sorties]:
+        plan = folder / f"{entry['file']}.plan"
+        bundle = read_plan(plan)
+        record = upload_and_fly(plan, speedup)
+        fence, nofly = record.clearances_m(bundle)
+        row = {"field": field, "firmware": firmware, "sortie": entry["sortie"],
+               "waypoints": entry["waypoints"], "length_km": entry["length_m"] / 1000,
+               "estimate_min": entry["flight_time_s"] / 60, "flown_min": record.flown_s / 60,
+               "flown_over_estimate": record.flown_s / entry["flight_time_s"],
+               "fence_clearance_m": fence, "fence_margin_m": report["fence_margin_m"],
+               "nofly_clearance_m": nofly, "nofly_margin_m": report["nofly_margin_m"],
+               "max_excursion_m": excursion_m(bundle, record),
+               "tracking_allowance_m": report["tracking_allowance_m"]}
+        print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
+                        for k, v in row.items()), flush=True)
+        rows.append(row)
+    return rows
+
+
+# -- the fit ---------------------------------------------------------------------------------
+
+def calibration_plan(path: Path, firmware: str, seed: int, speed: float) -> Path:
+    """Random legs (5-180 m, turns 0-180 degrees) in a 680 m box around the farm's home."""
+    rng = np.random.default_rng(seed)
+    home = (47.3924206, 8.5460132, HOME_ALT_M)
+    frame = LocalFrame(lon0=home[1], lat0=home[0])
+    lengths, turns = [5, 10, 20, 35, 60, 100, 180], [0, 20, 45, 70, 90, 110, 135, 160, 180]
+    point, heading, points = np.zeros(2), rng.uniform(0, 2 * math.pi), []
+    while len(points) < 120:
+        length = rng.choice(lengths) * rng.uniform(0.9, 1.1)
+        turn = math.radians(rng.choice(turns)) * rng.choice([-1, 1])
+        new_heading = heading + (turn if points else 0.0)
+        nxt = point + length * np.array([math.cos(new_heading), math.sin(new_heading)])
+        if np.all(np.abs(nxt) < 300):
+            points.append(nxt)
+            point, heading = nxt, new_heading
+    lon, lat = frame.to_geo(*np.array(points).T)
+    mission = build_mission(list(zip(lat, lon, strict=True)), home,
+                            MissionSettings(40.0, speed, "land", firmware))
+    fence = fence_items(frame.geometry_to_geo(shapely.box(-340, -340, 340, 340)), ())
+    bundle = MissionBundle(mission, fence, rally_items([(home[0], home[1], 40.0)]), firmware,
+                           home)
+    write_plan(bundle, path, cruise_speed=speed, hover_speed=speed)
+    return path
+
+
+def leg_data(bundle: MissionBundle, record: FlightRecord) -> tuple[np.ndarray, ...]:
+    """Per waypoint-to-waypoint leg: measured seconds and the model's terms."""
+    facts = mission_facts(bundle)
+    waypoints = [i for i in bundle.mission if i.command == MAV.MAV_CMD_NAV_WAYPOINT
+                 and i.frame != MAV.MAV_FRAME_GLOBAL]
+    points = facts.points_xy  # home, the waypoints, home again (the landing)
+    measured = np.diff([record.reached_s[i.seq] for i in waypoints])
+    model = fm.FlightModel(bundle.firmware, facts.speed_m_s)
+    lengths = np.hypot(*np.diff(points, axis=0).T)
+    turns = fm.turn_angles(points)
+    start, end = np.concatenate([[fm.REST], turns]), np.concatenate([turns, [fm.REST]])
+    legs = slice(1, len(measured) + 1)
+    if bundle.firmware == "px4":
+        base, *terms = model.px4_terms(lengths, start, end)
+        return measured, base[legs], np.column_stack(terms)[legs]
+    base = model.leg_times(points) - fm.ARDUPILOT_WAYPOINT_S * ~np.isnan(start)
+    return measured, base[legs], np.ones((len(measured), 1))
+
+
+def vertical_data(bundle: MissionBundle, record: FlightRecord) -> tuple[float, float]:
+    """Measured take-off and landing minus the model's, without their fitted constants."""
+    facts = mission_facts(bundle)
+    model = fm.FlightModel(bundle.firmware, facts.speed_m_s)
+    high = np.flatnonzero(record.alt_m >= facts.altitude_m - 0.5)
+    takeoff = record.time_s[high[0]] - record.armed_s
+    landing = record.disarmed_s - record.time_s[high[-1]]
+    extra = fm.PX4_TAKEOFF_EXTRA_S if bundle.firmware == "px4" else fm.ARDUPILOT_TAKEOFF_EXTRA_S
+    touch = fm.PX4_TOUCHDOWN_S if bundle.firmware == "px4" else fm.ARDUPILOT_TOUCHDOWN_S
+    return (takeoff - (model.takeoff_s(facts.altitude_m) - extra),
+            landing - (model.landing_s(facts.altitude_m) - touch))
+
+
+def fit(firmware: str, speedup: float) -> list[dict]:
+    """Fly the calibration missions and fit the firmware's constants."""
+    folder = OUT / "sitl" / f"calibration-{firmware}"
+    folder.mkdir(parents=True, exist_ok=True)
+    measured, base, terms, vertical = [], [], [], []
+    for seed, speed in ((0, 8.0), (2, 5.0)):
+        plan = calibration_plan(folder / f"calibration-{seed}.plan", firmware, seed, speed)
+        record = upload_and_fly(plan, speedup)
+        got = leg_data(read_plan(plan), record)
+        measured.append(got[0])
+        base.append(got[1])
+        terms.append(got[2])
+        vertical.append(vertical_data(read_plan(plan), record))
+    coef, *_ = np.linalg.lstsq(np.vstack(terms), np.concatenate(measured) - np.concatenate(
+        base), rcond=None)
+    names = (["PX4_CORNER_S", "PX4_CORNER_FAST_S", "PX4_TURN_S_PER_DEG", "PX4_LAG_S"]
+             if firmware == "px4" else ["ARDUPILOT_WAYPOINT_S"])
+    prefix = "PX4" if firmware == "px4" else "ARDUPILOT"
+    takeoff, touchdown = np.mean(vertical, axis=0)
+    rows = [{"firmware": firmware, "constant": n, "fitted": float(c), "module": getattr(fm, n)}
+            for n, c in zip(names, coef, strict=True)]
+    rows += [{"firmware": firmware, "constant": f"{prefix}_TAKEOFF_EXTRA_S",
+              "fitted": float(takeoff), "module": getattr(fm, f"{prefix}_TAKEOFF_EXTRA_S")},
+             {"firmware": firmware, "constant": f"{prefix}_TOUCHDOWN_S",
+              "fitted": float(touchdown), "module": getattr(fm, f"{prefix}_TOUCHDOWN_S")}]
+    for m, b, t in zip(measured, base, terms, strict=True):
+        ratio = m.sum() / (b + t @ coef).sum()
+        print(f"{firmware}: legs flown / fitted model {ratio:.3f}, rms "
+              f"{np.sqrt(((m - b - t @ coef) ** 2).mean()):.2f} s over {len(m)} legs")
+    for row in rows:
+        print(f"  {row['constant']:24} fitted {row['fitted']:8.3f}   module {row['module']:8.3f}")
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--field", action="append", choices=FIELDS)
+    parser.add_argument("--firmware", action="append", choices=("px4", "ardupilot"))
+    parser.add_argument("--sorties", type=int, default=None, help="first N sorties only")
+    parser.add_argument("--speedup", type=float, default=10.0)
+    parser.add_argument("--fit", action="store_true", help="refit the model's constants")
+    args = parser.parse_args()
+    available = {"px4": HAVE_PX4, "ardupilot": HAVE_ARDUPILOT}
+    firmwares = [f for f in (args.firmware or available) if available[f]]
+    if not firmwares:
+        sys.exit("no SITL found: set CHAOSMISSION_PX4_SITL / CHAOSMISSION_ARDUPILOT_SITL "
+                 "(../shared/sitl/README.md)")
+    if args.fit:
+        rows = [row for firmware in firmwares for row in fit(firmware, args.speedup)]
+        write_csv(str(OUT / "sitl_fit.csv"), rows)
+        return
+    rows = [row for field in (args.field or FIELDS) for firmware in firmwares
+            for row in measure(field, firmware, args.sorties, args.speedup)]
+    write_csv(str(OUT / "sitl_flights.csv"), rows)
+    for firmware in firmwares:
+        ratios = [r["flown_over_estimate"] for r in rows if r["firmware"] == firmware]
+        print(f"{firmware}: {len(ratios)} sorties, flown / estimate {min(ratios):.3f}-"
+              f"{max(ratios):.3f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,85 @@
+"""PX4 and ArduPilot in their own simulators take a sortie, check it and fly it as estimated.
+
+Skipped, with the reason, where the SITL environment variables are unset (tests/sitl.py).
+Each test plans missions/farm with a 4-minute endurance (a short sortie), uploads sortie 1
+through the CLI and the real mavsdk client (parameter check and read-back included), then
+flies it and compares what the vehicle reported with the plan: flown time against the
+flight model's estimate, and the track's closest approach against the margins.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import pytest
+
+from chaosmission.cli import main
+from chaosmission.flight import FlightRecord, fly_sortie
+from chaosmission.preflight import bundle_time, mission_facts
+from chaosmission.qgc_plan import read_plan
+from chaosmission.upload import LinkSettings, open_vehicle
+from tests.conftest import MISSIONS
+from tests.sitl import needs_ardupilot, needs_px4, simulator
+
+HOME = (47.3924206, 8.5460132, 488.0)  # missions/farm.geojson's home, 488 m AMSL
+SPEEDUP = 10.0
+FLIGHT_LIMIT_S = 120.0  # wall seconds for a 4-minute sortie at 10x
+
+
+def _plan(tmp_path: Path, firmware: str) -> Path:
+    folder = tmp_path / f"farm-{firmware}"
+    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--firmware", firmware,
+            "--endurance-min", "4", "--out", str(folder)]
+    assert main(argv) == 0
+    return folder
+
+
+async def _fly(url: str, plan: Path) -> FlightRecord:
+    bundle = read_plan(plan)
+    async with open_vehicle(LinkSettings(url, connect_timeout_s=60.0)) as vehicle:
+        return await fly_sortie(vehicle, bundle.firmware, FLIGHT_LIMIT_S)
+
+
+def _check_flight(folder: Path, record: FlightRecord) -> None:
+    plan = folder / "sortie-01.plan"
+    bundle = read_plan(plan)
+    estimate = bundle_time(mission_facts(bundle)).total_s
+    assert estimate == pytest.approx(
+        json.loads((folder / "report.json").read_text())["sorties"][0]["flight_time_s"], abs=0.1)
+    assert 0.90 <= record.flown_s / estimate <= 1.05, (record.flown_s, estimate)
+    fence, nofly = record.clearances_m(bundle)
+    assert fence >= 5.0 and nofly >= 10.0, (fence, nofly)  # the default margins, kept
+
+
+@needs_px4
+def test_px4_takes_checks_and_flies_a_sortie_as_estimated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _plan(tmp_path, "px4")
+    with simulator("px4", HOME, SPEEDUP) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60"]
+        assert main(argv) == 0
+        out = capsys.readouterr().out
+        assert "vehicle parameters checked" in out and "read back identical" in out
+        record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+    _check_flight(folder, record)
+
+
+@needs_ardupilot
+def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estimated(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _plan(tmp_path, "ardupilot")
+    with simulator("ardupilot", HOME, SPEEDUP) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60"]
+        assert main(argv) == 2  # ArduCopter's default FENCE_ENABLE 0 ignores the geofence
+        err = capsys.readouterr().err
+        assert "parameter FENCE_ENABLE is 0; needs 1" in err and "not uploaded" in err
+        assert main([*argv, "--set-params"]) == 0
+        out = capsys.readouterr().out
+        assert "set parameter FENCE_ENABLE from 0 to 1" in out
+        assert "read back identical" in out
+        record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+    _check_flight(folder, record)
