@@ -55,10 +55,11 @@ class PlanSettings:
     ``speed_m_s`` choose the flight model (:mod:`chaosmission.flight_model`) the guided
     choice and the flight-time figures use; ``choose_by`` "seconds" (default) scores the
     guided candidates by new coverage per modelled second, "metres" per metre of path (the
-    earlier rule, kept for comparison in bench/coverage.py). ``tracking_allowance_m`` is added to both
-    margins while planning, for the vehicle's own excursion from the planned line (corner
-    cutting and overshoot); the CLI sets it per firmware (``tracking_allowance``), the
-    library leaves it at 0, so that a path is planned on the margins as given.
+    earlier rule, kept for comparison in bench/coverage.py). ``tracking_allowance_m`` is
+    added to both margins while planning, for the vehicle's own excursion from the planned
+    line (corner cutting and overshoot); the CLI sets it per firmware
+    (``tracking_allowance``), the library leaves it at 0, so that a path is planned on the
+    margins as given.
     """
 
     method: str = "guided"
