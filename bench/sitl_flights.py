@@ -7,7 +7,7 @@ own reports: flown time from arming to disarming against the flight model's esti
 track's closest approach to the fence and the no-fly zones against the margins, and its
 largest distance from the planned line (the excursion the tracking allowance covers).
 
-    python bench/sitl_flights.py                       # farm and random-0, both firmwares
+    python bench/sitl_flights.py                       # farm and lshape, both firmwares
     python bench/sitl_flights.py --field farm --firmware px4 --sorties 1
     python bench/sitl_flights.py --fit                 # refit the flight model's constants
 
@@ -35,7 +35,7 @@ import shapely
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from common import REPO, random_case, write_csv  # noqa: E402
+from common import REPO, write_csv  # noqa: E402
 
 import chaosmission.flight_model as fm  # noqa: E402
 from chaosmission.cli import main as cli  # noqa: E402
@@ -44,7 +44,7 @@ from chaosmission.flight import FlightRecord, fly_sortie  # noqa: E402
 from chaosmission.items import MAV, MissionBundle  # noqa: E402
 from chaosmission.mission import MissionSettings, build_mission  # noqa: E402
 from chaosmission.preflight import bundle_time, mission_facts  # noqa: E402
-from chaosmission.projection import LocalField, LocalFrame  # noqa: E402
+from chaosmission.projection import LocalFrame  # noqa: E402
 from chaosmission.qgc_plan import read_plan, write_plan  # noqa: E402
 from chaosmission.sortie_geojson import sortie_path  # noqa: E402
 from chaosmission.upload import LinkSettings, open_vehicle  # noqa: E402
@@ -52,29 +52,12 @@ from tests.sitl import HAVE_ARDUPILOT, HAVE_PX4, simulator  # noqa: E402
 
 OUT = REPO / "bench" / "out"
 HOME_ALT_M = 488.0
-FIELDS = ("farm", "random-0")
+FIELDS = ("farm", "lshape")
 
 
 def field_file(name: str) -> Path:
-    """The field as a file: missions/<name>.geojson, or a random case written as GeoJSON."""
-    if name != "random-0":
-        return REPO / "missions" / f"{name}.geojson"
-    case = random_case(0)
-    local: LocalField = case.field  # type: ignore[assignment]
-    frame = local.frame
-    features = [{"type": "Feature", "properties": {"role": "geofence"},
-                 "geometry": shapely.geometry.mapping(frame.geometry_to_geo(local.geofence))}]
-    features += [{"type": "Feature", "properties": {"role": "nofly"},
-                  "geometry": shapely.geometry.mapping(frame.geometry_to_geo(zone))}
-                 for zone in local.nofly]
-    lon, lat = frame.to_geo(np.array([local.home[0]]), np.array([local.home[1]]))
-    features.append({"type": "Feature", "properties": {"role": "home"},
-                     "geometry": {"type": "Point", "coordinates": [float(lon[0]),
-                                                                   float(lat[0])]}})
-    path = OUT / "random-0.geojson"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
-    return path
+    """The field's file in missions/."""
+    return REPO / "missions" / f"{name}.geojson"
 
 
 def quietly(argv: list[str]) -> tuple[int, str]:
@@ -252,9 +235,11 @@ def main() -> None:
         rows = [row for firmware in firmwares for row in fit(firmware, args.speedup)]
         write_csv(str(OUT / "sitl_fit.csv"), rows)
         return
-    rows = [row for field in (args.field or FIELDS) for firmware in firmwares
-            for row in measure(field, firmware, args.sorties, args.speedup)]
-    write_csv(str(OUT / "sitl_flights.csv"), rows)
+    rows: list[dict] = []
+    for field in args.field or FIELDS:
+        for firmware in firmwares:
+            rows += measure(field, firmware, args.sorties, args.speedup)
+            write_csv(str(OUT / "sitl_flights.csv"), rows)  # kept as it grows
     for firmware in firmwares:
         ratios = [r["flown_over_estimate"] for r in rows if r["firmware"] == firmware]
         print(f"{firmware}: {len(ratios)} sorties, flown / estimate {min(ratios):.3f}-"

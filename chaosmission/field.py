@@ -47,7 +47,6 @@ from typing import Any
 
 import numpy as np
 import shapely
-from scipy.spatial.distance import cdist
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.geometry.polygon import orient
@@ -665,7 +664,9 @@ def _check_fence_extent(ctx: _Context, fence: _Area) -> LocalFrame:
 def _diameter(points: np.ndarray, block: int = 256) -> float:
     """Largest distance between two points, a block of rows at a time so memory stays O(n)."""
     starts = range(0, len(points), block)
-    return max(float(cdist(points[i : i + block], points).max()) for i in starts)
+    return max(float(np.hypot(points[i:i + block, None, 0] - points[None, :, 0],
+                              points[i:i + block, None, 1] - points[None, :, 1]).max())
+               for i in starts)
 
 
 def _swapped(geometry: BaseGeometry) -> BaseGeometry:

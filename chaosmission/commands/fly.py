@@ -17,6 +17,7 @@ import json
 import math
 import sys
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from chaosmission.commands.plan import add_plan_options
 from chaosmission.commands.upload import (
@@ -33,15 +34,18 @@ from chaosmission.commands.upload import (
 )
 from chaosmission.errors import FlightFailed, PlanningError, SafetyViolation
 from chaosmission.exports import add_mission_options
-from chaosmission.flight import FlightRecord, fly_sortie
 from chaosmission.grid import Grid, rasterize
 from chaosmission.items import MissionBundle
+from chaosmission.link import LinkSettings
 from chaosmission.metrics import flown_coverage
 from chaosmission.pipeline import Plan
 from chaosmission.preflight import bundle_time, mission_facts
 from chaosmission.projection import LocalFrame, project_field
 from chaosmission.safety import bundle_fence_shapes
-from chaosmission.upload import LinkSettings, UploadReport, open_vehicle
+
+if TYPE_CHECKING:  # mavsdk is loaded only when a flight starts
+    from chaosmission.flight import FlightRecord
+    from chaosmission.upload import UploadReport
 
 DEFAULT_TIME_FACTOR = 20.0
 #: Fixed allowance for link set-up and a slow landing in the flight bound (simulated s).
@@ -122,6 +126,9 @@ async def _upload_and_fly(
     args: argparse.Namespace,
     bar: bool,
 ) -> tuple[UploadReport, FlightRecord]:
+    from chaosmission.flight import fly_sortie
+    from chaosmission.upload import open_vehicle
+
     async with open_vehicle(settings) as vehicle:
         await preflight(vehicle, sortie, args)
         report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)

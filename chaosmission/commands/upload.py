@@ -26,6 +26,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pymavlink import mavutil
 from tqdm import tqdm
@@ -34,6 +35,7 @@ from chaosmission.commands.plan import add_plan_options, plan_into
 from chaosmission.errors import FieldError, ParameterProblem, SafetyViolation
 from chaosmission.exports import add_mission_options
 from chaosmission.items import MissionBundle
+from chaosmission.link import DEFAULT_CONNECTION, LinkSettings
 from chaosmission.pipeline import Plan
 from chaosmission.preflight import (
     MissionFacts,
@@ -46,14 +48,9 @@ from chaosmission.preflight import (
 from chaosmission.qgc_plan import read_plan
 from chaosmission.safety import check_bundle
 from chaosmission.sorties import DEFAULT_ENDURANCE_MIN
-from chaosmission.upload import (
-    DEFAULT_CONNECTION,
-    Hooks,
-    LinkSettings,
-    UploadReport,
-    VehicleSession,
-    open_vehicle,
-)
+
+if TYPE_CHECKING:  # mavsdk is loaded only by the commands that talk to a vehicle
+    from chaosmission.upload import UploadReport, VehicleSession
 
 MAV = mavutil.mavlink
 FIELD_SUFFIXES = (".geojson", ".json")
@@ -165,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
 async def _upload(
     sortie: Sortie, settings: LinkSettings, capacity: Capacity, args: argparse.Namespace
 ) -> UploadReport:
+    from chaosmission.upload import open_vehicle
+
     async with open_vehicle(settings) as vehicle:
         await preflight(vehicle, sortie, args)
         return await upload_with_bar(vehicle, sortie, capacity, args.quiet)
@@ -242,6 +241,8 @@ async def upload_with_bar(
     vehicle: VehicleSession, sortie: Sortie, capacity: Capacity, quiet: bool
 ) -> UploadReport:
     """Upload and verify ``sortie`` on an open link, with a progress bar on stderr."""
+    from chaosmission.upload import Hooks
+
     with ItemBar(enabled=not quiet and sys.stderr.isatty()) as bar:
         hooks = Hooks(on_progress=bar.update, on_retry=bar.note)
         return await vehicle.upload_verified(
