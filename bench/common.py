@@ -76,19 +76,8 @@ def lengths_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = 
     (the straight line when not ``routed``: the lawnmower's points may lie on the free
     region's edge, outside every sub-region), as a multiple of A / w (nan where the path
     never reaches the level)."""
-    grid, swath = plan.grid, plan.settings.swath_m
-    ends = cumulative_length(uv)[1:]
-    ideal = grid.free_area_m2 / swath
-    out = []
-    for leg in legs_reaching(grid, uv, swath, levels):
-        if leg is None:
-            out.append(math.nan)
-            continue
-        home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
-            uv[0]]
-        back = path_length(np.vstack([uv[leg + 1], home]))
-        out.append((float(ends[leg]) + back) / ideal)
-    return out
+    ideal = plan.grid.free_area_m2 / plan.settings.swath_m
+    return _to_levels(plan, uv, levels, routed, cumulative_length(uv), path_length, ideal)
 
 
 def times_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = True
@@ -96,18 +85,23 @@ def times_to_levels(plan: Plan, uv: np.ndarray, levels=LEVELS, routed: bool = Tr
     """Per level, the modelled flight time until it is reached plus the safe leg home from
     there (see :func:`lengths_to_levels`), as a multiple of A / (w V): the lawnmower ideal
     flown at the cruise speed without a corner (nan where the path never reaches it)."""
-    grid, swath, model = plan.grid, plan.settings.swath_m, plan.settings.flight_model
-    ends = cumulative_time(uv, model)[1:]
-    ideal = grid.free_area_m2 / swath / model.cruise_m_s
+    model = plan.settings.flight_model
+    ideal = plan.grid.free_area_m2 / plan.settings.swath_m / model.cruise_m_s
+    return _to_levels(plan, uv, levels, routed, cumulative_time(uv, model),
+                      lambda leg: float(model.leg_times(leg).sum()), ideal)
+
+
+def _to_levels(plan: Plan, uv: np.ndarray, levels, routed: bool, along: np.ndarray,
+               home_cost, ideal: float) -> list[float]:
+    """Per level, ``along`` at the leg that reaches it plus ``home_cost`` of the way home."""
     out = []
-    for leg in legs_reaching(grid, uv, swath, levels):
+    for leg in legs_reaching(plan.grid, uv, plan.settings.swath_m, levels):
         if leg is None:
             out.append(math.nan)
             continue
         home = route(plan.decomposition, tuple(uv[leg + 1]), tuple(uv[0])) if routed else [
             uv[0]]
-        back = float(model.leg_times(np.vstack([uv[leg + 1], home])).sum())
-        out.append((float(ends[leg]) + back) / ideal)
+        out.append((float(along[1:][leg]) + home_cost(np.vstack([uv[leg + 1], home]))) / ideal)
     return out
 
 

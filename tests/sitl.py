@@ -56,17 +56,9 @@ class Simulator:
     folder: Path
 
 
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        try:
-            sock.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def _tcp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+def _free(port: int, kind: int = socket.SOCK_DGRAM) -> bool:
+    """Whether a loopback UDP (or, with SOCK_STREAM, TCP) port can be bound."""
+    with socket.socket(socket.AF_INET, kind) as sock:
         try:
             sock.bind(("127.0.0.1", port))
         except OSError:
@@ -78,14 +70,14 @@ def _px4_instance() -> int:
     """An instance 1..9 whose UDP ports and PX4 lock are free (0 is the default one)."""
     for i in range(1, 10):
         if (not Path(f"/tmp/px4_lock-{i}").exists()
-                and all(_udp_free(p) for p in (14540 + i, 14580 + i, 18570 + i))):
+                and all(_free(p) for p in (14540 + i, 14580 + i, 18570 + i))):
             return i
     raise RuntimeError("no free PX4 SITL instance among 1..9")
 
 
 def _ardupilot_instance() -> int:
     for n in range(1, 10):
-        if all(_tcp_free(5760 + 10 * n + k) for k in (0, 2, 3)):
+        if all(_free(5760 + 10 * n + k, socket.SOCK_STREAM) for k in (0, 2, 3)):
             return n
     raise RuntimeError("no free ArduPilot SITL instance among 1..9")
 
