@@ -78,7 +78,7 @@ from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect, SubRegion
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
-from chaosmission.swath import capsule_cells
+from chaosmission.swath import capsule_cells, capsule_runs
 
 DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by the later loops of a coverage
@@ -105,6 +105,8 @@ TRANSITION_DRAWS = 2
 # few sets pass the bar.
 GUESS_SETS = 16
 GUESS_ROUNDS = 8
+# Columns per tile of the coverage raster's running counts (see CoverageRaster).
+COUNT_TILE = 128
 Point = tuple[float, float]
 
 
@@ -217,7 +219,15 @@ def _shrink(lo: float, hi: float, a: float, b: float) -> tuple[float, float]:
 
 
 class CoverageRaster:
-    """Which free cells the path flown so far covers (centre within ``radius``)."""
+    """Which free cells the path flown so far covers (centre within ``radius``).
+
+    Beside the mask it keeps running counts of uncovered cells along each grid row, so
+    that a candidate leg's new cells are a difference of two counts per row its swath
+    crosses (:func:`~chaosmission.swath.capsule_runs`) instead of a look-up per cell: the
+    observer's guess scores dozens of legs per waypoint. The counts restart every
+    ``COUNT_TILE`` columns (with each row's tile totals summed apart), so that flying a
+    leg recounts only the tiles it touched, not whole rows of a wide field.
+    """
 
     def __init__(self, grid: Grid, radius: float) -> None:
         self.grid = grid
@@ -229,12 +239,41 @@ class CoverageRaster:
         """Every free cell uncovered: the start of a pass."""
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
+        rows, cols = self.uncovered.shape
+        tiles = -(-cols // COUNT_TILE)
+        # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
+        # (0 at every tile start); _tiles[r, t]: tile t's count; _before[r, t]: the counts
+        # of the tiles left of tile t.
+        self._within = np.zeros((rows, cols + 1), dtype=np.int32)
+        self._tiles = np.zeros((rows, tiles), dtype=np.int32)
+        self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
+        self._recount(np.arange(rows), 0, max(cols - 1, 0))
+
+    def _recount(self, rows: np.ndarray, first_col: int, last_col: int) -> None:
+        """Recount ``rows`` in the tiles that columns ``first_col``..``last_col`` fall in."""
+        cols = self.uncovered.shape[1]
+        for tile in range(first_col // COUNT_TILE, min(last_col // COUNT_TILE + 1,
+                                                        self._tiles.shape[1])):
+            start = tile * COUNT_TILE
+            stop = min(start + COUNT_TILE, cols)
+            running = np.cumsum(self.uncovered[rows, start:stop], axis=1, dtype=np.int32)
+            self._within[rows, start + 1:stop] = running[:, :-1]
+            self._tiles[rows, tile] = running[:, -1]
+            if stop == cols and cols % COUNT_TILE:
+                self._within[rows, cols] = running[:, -1]
+        self._before[rows, 1:] = np.cumsum(self._tiles[rows], axis=1, dtype=np.int32)[
+            :, :self._before.shape[1] - 1]
+
+    def _count(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
+        """Uncovered cells of each ``row`` left of column ``col`` (``col`` up to the width)."""
+        return self._before[row, col // COUNT_TILE] + self._within[row, col]
 
     def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
         """Uncovered free cells each leg start -> ends[i] would cover."""
         starts = np.repeat(np.asarray(start, float)[None, :], len(ends), axis=0)
-        leg, row, col = capsule_cells(self.grid, starts, ends, self.radius)
-        return np.bincount(leg, weights=self.uncovered[row, col], minlength=len(ends))
+        leg, row, first, end = capsule_runs(self.grid, starts, ends, self.radius)
+        fresh = self._count(row, end) - self._count(row, first)
+        return np.bincount(leg, weights=fresh, minlength=len(ends))
 
     def fly(self, start: Point, end: Point) -> None:
         """Mark the cells a leg covers."""
@@ -242,6 +281,8 @@ class CoverageRaster:
                                     np.asarray([end], float), self.radius)
         self.covered_cells += int(self.uncovered[row, col].sum())
         self.uncovered[row, col] = False
+        if len(row):
+            self._recount(np.unique(row), int(col.min()), int(col.max()))
 
     @property
     def fraction(self) -> float:

@@ -2,7 +2,9 @@
 
 A :class:`MissionItem` has exactly the fields of MAVLink's MISSION_ITEM_INT, so that what
 is exported, uploaded and read back can be compared field by field. Enum values always
-come from pymavlink's generated constants (``mavutil.mavlink.MAV_CMD_NAV_WAYPOINT``, ...).
+come from pymavlink's generated constants (``MAV.MAV_CMD_NAV_WAYPOINT``, ...), of the
+common dialect: every command and frame a mission here uses is a common one, and loading
+it alone costs half of what ``pymavlink.mavutil`` with the ArduPilot dialect does.
 """
 
 from __future__ import annotations
@@ -11,9 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from pymavlink import mavutil
-
-MAV = mavutil.mavlink
+from pymavlink.dialects.v20 import common as MAV
 
 
 @dataclass(frozen=True)

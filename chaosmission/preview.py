@@ -17,23 +17,20 @@ import math
 import os
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import shapely
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection, PolyCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import PathPatch
+from matplotlib.path import Path as MplPath
+from matplotlib.ticker import MaxNLocator
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import shapely  # noqa: E402
-from matplotlib.collections import LineCollection, PolyCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import PathPatch  # noqa: E402
-from matplotlib.path import Path as MplPath  # noqa: E402
-from matplotlib.ticker import MaxNLocator  # noqa: E402
-from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar  # noqa: E402
-
-from chaosmission.atomic import atomic_write_with  # noqa: E402
-from chaosmission.coverage import TRANSITION  # noqa: E402
-from chaosmission.decomposition import Rect  # noqa: E402
+from chaosmission.atomic import atomic_write_with
+from chaosmission.coverage import TRANSITION
+from chaosmission.decomposition import Rect
 from chaosmission.metrics import (  # noqa: E402
     free_swath_cells,
     legs_per_swath_cell,
@@ -43,17 +40,14 @@ from chaosmission.outputs import safety_zones  # noqa: E402
 from chaosmission.pipeline import Plan  # noqa: E402
 from chaosmission.sorties import Patrol, Sortie  # noqa: E402
 
-SORTIE_COLOURS = plt.get_cmap("tab10").colors
+SORTIE_COLOURS = colormaps["tab10"].colors
 DPI = 110
 
 
 def write_preview(plan: Plan, patrol: Patrol, path: str | os.PathLike[str]) -> Path:
     """Render the preview and write it as a PNG at ``path`` atomically."""
     figure = render_preview(plan, patrol)
-    try:
-        return atomic_write_with(path, lambda tmp: figure.savefig(tmp, format="png", dpi=DPI))
-    finally:
-        plt.close(figure)
+    return atomic_write_with(path, lambda tmp: figure.savefig(tmp, format="png", dpi=DPI))
 
 
 def render_preview(plan: Plan, patrol: Patrol) -> Figure:
@@ -61,8 +55,11 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
     minx, miny, maxx, maxy = plan.local.geofence.bounds
     aspect = (maxy - miny) / max(maxx - minx, 1e-9)
     height = float(np.clip(5.6 * aspect + 1.4, 4.0, 11.0))
-    figure, (field_ax, heat_ax, curve_ax) = plt.subplots(
-        1, 3, figsize=(20, height), layout="constrained", width_ratios=(1, 1, 0.55))
+    # A bare Figure on the Agg canvas: pyplot's state machine is not needed for a file,
+    # and importing it costs a seventh of a second.
+    figure = Figure(figsize=(20, height), layout="constrained")
+    FigureCanvasAgg(figure)
+    field_ax, heat_ax, curve_ax = figure.subplots(1, 3, width_ratios=(1, 1, 0.55))
     draw_field(field_ax, plan)
     draw_patrol(field_ax, plan, patrol)
     draw_heat_map(heat_ax, plan, patrol)
@@ -179,7 +176,7 @@ def draw_heat_map(ax, plan: Plan, patrol: Patrol) -> None:
     # percentile keeps the chaotic path's spread readable. Cells never passed are grey.
     passed = counts.compressed()[counts.compressed() > 0]
     top = max(2.0, float(np.percentile(passed, 98))) if len(passed) else 2.0
-    cmap = plt.get_cmap("viridis").with_extremes(under="0.82", over="orangered")
+    cmap = colormaps["viridis"].with_extremes(under="0.82", over="orangered")
     mesh = ax.pcolormesh(corners_x, corners_y, counts, cmap=cmap, vmin=1, vmax=top,
                          shading="flat")
     bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.8, extend="both",

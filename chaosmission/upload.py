@@ -47,7 +47,6 @@ from mavsdk.asyncio.plugins.mission_raw import (
 )
 from mavsdk.asyncio.plugins.param import ParamAsync, ParamError, ParamResult
 from mavsdk.asyncio.system import System
-from pymavlink import mavutil
 
 from chaosmission.errors import (
     ConnectionFailed,
@@ -59,11 +58,9 @@ from chaosmission.errors import (
     VehicleLinkError,
     VehicleMismatch,
 )
-from chaosmission.items import MissionBundle, MissionItem
+from chaosmission.items import MAV, MissionBundle, MissionItem
 from chaosmission.link import LinkSettings
 from chaosmission.mavsdk_timeout import set_link_timeout
-
-MAV = mavutil.mavlink
 
 #: MAVSDK sends each mission message this many times before giving up.
 MAVSDK_RETRIES = 5

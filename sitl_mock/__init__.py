@@ -19,38 +19,27 @@ The same vehicle runs from the command line as ``python -m sitl_mock`` or
 ``chaosmission sim``. :class:`sitl_mock.ground.GroundStation` is a plain pymavlink client.
 """
 
-from sitl_mock.config import (
-    DEFAULT_URL,
-    FaultConfig,
-    FenceAction,
-    Flavour,
-    MissionEnd,
-    SimulatorError,
-    VehicleConfig,
-)
-from sitl_mock.flight import FenceBreach, Mode, TrackPoint
-from sitl_mock.ground import GroundStation, UploadResult
-from sitl_mock.link import MAV, Endpoint, free_tcp_port, free_udp_port, open_endpoint
-from sitl_mock.vehicle import MockVehicle, VehicleState
+from __future__ import annotations
 
-__all__ = [
-    "DEFAULT_URL",
-    "MAV",
-    "Endpoint",
-    "FaultConfig",
-    "FenceAction",
-    "FenceBreach",
-    "Flavour",
-    "GroundStation",
-    "MissionEnd",
-    "MockVehicle",
-    "Mode",
-    "SimulatorError",
-    "TrackPoint",
-    "UploadResult",
-    "VehicleConfig",
-    "VehicleState",
-    "free_tcp_port",
-    "free_udp_port",
-    "open_endpoint",
-]
+import importlib
+from typing import Any
+
+# Each public name and the module it lives in; a module is imported on first use of one of
+# its names (PEP 562), so that ``chaosmission sim --help`` and the CLI's start-up do not
+# load the vehicle, its flight and pymavlink's ArduPilot dialect.
+_HOME = {
+    "sitl_mock.config": ("DEFAULT_URL", "FaultConfig", "FenceAction", "Flavour", "MissionEnd",
+                         "SimulatorError", "VehicleConfig"),
+    "sitl_mock.flight": ("FenceBreach", "Mode", "TrackPoint"),
+    "sitl_mock.ground": ("GroundStation", "UploadResult"),
+    "sitl_mock.link": ("MAV", "Endpoint", "free_tcp_port", "free_udp_port", "open_endpoint"),
+    "sitl_mock.vehicle": ("MockVehicle", "VehicleState"),
+}
+_MODULE_OF = {name: module for module, names in _HOME.items() for name in names}
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module 'sitl_mock' has no attribute {name!r}")
+    return getattr(importlib.import_module(_MODULE_OF[name]), name)

@@ -23,7 +23,6 @@ from sitl_mock.config import (
     SimulatorError,
     VehicleConfig,
 )
-from sitl_mock.vehicle import MockVehicle
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -132,6 +131,8 @@ def config_from_args(args: argparse.Namespace) -> VehicleConfig:
 
 def run_vehicle(config: VehicleConfig, duration_s: float | None) -> int:
     """Run a vehicle until Ctrl-C or ``duration_s``; the track file is written on exit."""
+    from sitl_mock.vehicle import MockVehicle  # the vehicle only when one is run
+
     vehicle = MockVehicle(config)
     print(
         f"sitl_mock: {config.flavour.value} vehicle {config.system_id} on {config.url} "

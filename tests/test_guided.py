@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -16,6 +16,7 @@ from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
     COMPLETION_DRAWS,
+    CoverageRaster,
     Draw,
     GuidedPolicy,
     KeyedOrbits,
@@ -304,3 +305,23 @@ def test_the_completion_snaps_pooled_draws_and_steers(monkeypatch):
     assert policy.raster.fraction == 1.0
     assert all(d.snap and d.steer and d.pooled == COMPLETION_DRAWS and d.margin == 0.0
                for d in drawn)
+
+
+@settings(max_examples=25, deadline=None)
+@given(width=st.integers(20, 400), seed=st.integers(0, 1000))
+def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
+    """The running per-row counts (tiled) give every leg's new cells exactly, after any
+    sequence of flown legs, also across tile edges and a partial last tile."""
+    from chaosmission.swath import capsule_cells
+
+    rng = np.random.default_rng(seed)
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, width, 60), (), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
+    raster = CoverageRaster(grid, 4.0)
+    for _ in range(12):
+        start = tuple(rng.uniform([0, 0], [width, 60]))
+        ends = rng.uniform([0, 0], [width, 60], size=(5, 2))
+        leg, row, col = capsule_cells(grid, np.repeat([start], 5, axis=0), ends, 4.0)
+        want = np.bincount(leg, weights=raster.uncovered[row, col], minlength=5)
+        np.testing.assert_array_equal(raster.gains(start, ends), want)
+        raster.fly(start, tuple(ends[0]))

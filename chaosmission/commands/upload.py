@@ -28,13 +28,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pymavlink import mavutil
 from tqdm import tqdm
 
 from chaosmission.commands.plan import add_plan_options, plan_into
 from chaosmission.errors import FieldError, ParameterProblem, SafetyViolation
 from chaosmission.exports import add_mission_options
-from chaosmission.items import MissionBundle
+from chaosmission.items import MAV, MissionBundle
 from chaosmission.link import DEFAULT_CONNECTION, LinkSettings
 from chaosmission.pipeline import Plan
 from chaosmission.preflight import (
@@ -52,7 +51,6 @@ from chaosmission.sorties import DEFAULT_ENDURANCE_MIN
 if TYPE_CHECKING:  # mavsdk is loaded only by the commands that talk to a vehicle
     from chaosmission.upload import UploadReport, VehicleSession
 
-MAV = mavutil.mavlink
 FIELD_SUFFIXES = (".geojson", ".json")
 DEFAULT_OUT_ROOT = Path("chaosmission-out")
 _SORTIE_NAME = re.compile(r"sortie-(\d+)\.plan")
