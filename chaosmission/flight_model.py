@@ -46,7 +46,7 @@ from functools import cached_property
 import numpy as np
 
 FIRMWARES = ("px4", "ardupilot")
-_BISECTIONS = 40
+_BISECTIONS = 26
 #: The turn "angle" at a leg end where the vehicle is at rest (take-off, landing), not at a
 #: corner. A reversal (180 degrees) is a corner: the vehicle turns about there.
 REST = math.nan
