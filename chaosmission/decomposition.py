@@ -22,6 +22,7 @@ sub-region) and the one with the fewest sub-regions wins, the paper's on a tie.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections import defaultdict
 from dataclasses import dataclass
@@ -195,24 +196,29 @@ def chain_equal_runs(free: np.ndarray) -> list[Box]:
 
 
 def greedy_sweep(free: np.ndarray) -> list[Box]:
-    """Grow each open rectangle into the next row while that row's run contains it."""
+    """Grow each open rectangle into the next row while that row's run contains it.
+
+    A row's runs are disjoint and in column order, so the one run that can contain an open
+    rectangle is found by bisection on their starts."""
     rows, starts, ends = row_runs(free)
     boxes: list[Box] = []
     open_boxes: dict[tuple[int, int], int] = {}  # (i0, i1) -> first row
     bounds = np.searchsorted(rows, np.arange(free.shape[0] + 1))
     for j in range(free.shape[0] + 1):
         lo, hi = (bounds[j], bounds[j + 1]) if j < free.shape[0] else (0, 0)
-        runs = list(zip(starts[lo:hi].tolist(), ends[lo:hi].tolist(), strict=True))
+        run_starts, run_ends = starts[lo:hi].tolist(), ends[lo:hi].tolist()
         still: dict[tuple[int, int], int] = {}
+        inside: list[list[tuple[int, int]]] = [[] for _ in run_starts]
         for (a, b), first in open_boxes.items():
-            if any(s <= a and b <= e for s, e in runs):
+            k = bisect.bisect_right(run_starts, a) - 1
+            if k >= 0 and b <= run_ends[k]:
                 still[(a, b)] = first
+                inside[k].append((a, b))
             else:
                 boxes.append((a, first, b, j))
-        for s, e in runs:
-            taken = sorted(k for k in still if s <= k[0] and k[1] <= e)
+        for s, e, taken in zip(run_starts, run_ends, inside, strict=True):
             cursor = s
-            for a, b in taken:
+            for a, b in sorted(taken):
                 if a > cursor:
                     still[(cursor, a)] = j
                 cursor = b

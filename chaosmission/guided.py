@@ -281,8 +281,9 @@ class CoverageRaster:
                                     np.asarray([end], float), self.radius)
         self.covered_cells += int(self.uncovered[row, col].sum())
         self.uncovered[row, col] = False
-        if len(row):
-            self._recount(np.unique(row), int(col.min()), int(col.max()))
+        if len(row):  # one leg's cells come row by row, so its rows are distinct where they change
+            rows = row[np.concatenate([[True], row[1:] != row[:-1]])]
+            self._recount(rows, int(col.min()), int(col.max()))
 
     @property
     def fraction(self) -> float:

@@ -13,6 +13,7 @@ from chaosmission.decomposition import (
     decompose,
     greedy_sweep,
     merge_rectangular_unions,
+    row_runs,
 )
 from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
@@ -139,3 +140,37 @@ def test_points_on_cell_edges_belong_to_the_free_side(paper_field):
     assert parts.region_of(70.0, 70.0) >= 0  # obstacle's corner
     with pytest.raises(KeyError):
         parts.region_of(50.0, 50.0)  # inside the obstacle
+
+
+def _greedy_sweep_by_scanning(free: np.ndarray) -> list:
+    """The sweep as first written, scanning every run for every open rectangle: the
+    reference the bisecting one must match box for box, in order."""
+    rows, starts, ends = row_runs(free)
+    boxes, open_boxes = [], {}
+    bounds = np.searchsorted(rows, np.arange(free.shape[0] + 1))
+    for j in range(free.shape[0] + 1):
+        lo, hi = (bounds[j], bounds[j + 1]) if j < free.shape[0] else (0, 0)
+        runs = list(zip(starts[lo:hi].tolist(), ends[lo:hi].tolist(), strict=True))
+        still = {}
+        for (a, b), first in open_boxes.items():
+            if any(s <= a and b <= e for s, e in runs):
+                still[(a, b)] = first
+            else:
+                boxes.append((a, first, b, j))
+        for s, e in runs:
+            cursor = s
+            for a, b in sorted(k for k in still if s <= k[0] and k[1] <= e):
+                if a > cursor:
+                    still[(cursor, a)] = j
+                cursor = b
+            if cursor < e:
+                still[(cursor, e)] = j
+        open_boxes = still
+    return boxes
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.integers(3, 40), st.integers(3, 40), st.floats(0.2, 0.9))
+def test_greedy_sweep_matches_the_scanning_sweep_in_order(seed, rows, cols, density):
+    free = np.random.default_rng(seed).random((rows, cols)) < density
+    assert greedy_sweep(free) == _greedy_sweep_by_scanning(free)
