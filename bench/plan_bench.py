@@ -1,13 +1,20 @@
 """Time every planning stage and the peak memory, for the paper case and a 3 km x 3 km field
-with 50 no-fly zones at 1 m resolution.
+with 50 no-fly zones at 1 m resolution; and, with ``--command``, the whole ``chaosmission
+plan`` command from process start to files written (export, fence fitting, sorties,
+metrics and preview included) on the paper case, missions/farm, the 3 km field and square
+fields of 0.25 to 16 km² with the 3 km field's density of no-fly zones.
 
-Planning time is also given as a ratio to one vectorized point-in-polygon pass
-(shapely.contains_xy of every cell centre against the free region): the floor that any
-rasterization of the same grid cannot beat, and a figure that does not depend on the
-machine's speed. Each case runs in a fresh process so that its peak RSS is its own.
+Times are also given as a ratio to one vectorized point-in-polygon pass
+(shapely.contains_xy of every cell centre against the free region, measured in the same
+run): the floor that any rasterization of the same grid cannot beat, and a figure that
+does not depend on the machine's speed. Each case runs in a fresh process so that its peak
+RSS is its own.
 
-    python bench/plan_bench.py            # both cases
+    python bench/plan_bench.py                  # planning stages, both cases
     python bench/plan_bench.py --case paper
+    python bench/plan_bench.py --command        # the whole command, every field
+    python bench/plan_bench.py --command --sizes 0.25,1,4   # fewer scaling fields
+    python bench/plan_bench.py --imports        # what the CLI's imports cost
 """
 
 from __future__ import annotations
@@ -16,7 +23,11 @@ import argparse
 import json
 import multiprocessing
 import resource
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import shapely
@@ -33,12 +44,13 @@ def paper_case() -> tuple[LocalField, PlanSettings]:
                                nofly_margin_m=0, start_xy=(30, 80))
 
 
-def big_field(zones: int = 50) -> tuple[LocalField, PlanSettings]:
-    """3 km x 3 km, 50 zones: rectangles, rotated rectangles and discs, 60 m apart at least."""
+def big_field(zones: int = 50, side_m: float = 3000.0) -> tuple[LocalField, PlanSettings]:
+    """3 km x 3 km, 50 zones: rectangles, rotated rectangles and discs, 60 m apart at least
+    (``side_m`` and ``zones`` scale it)."""
     rng = np.random.default_rng(2026)
     placed: list[shapely.Polygon] = []
     while len(placed) < zones:
-        cx, cy = rng.uniform(150, 2850, 2)
+        cx, cy = rng.uniform(150, side_m - 150, 2)
         size = rng.uniform(15, 60)
         kind = len(placed) % 3
         if kind == 0:
@@ -50,7 +62,7 @@ def big_field(zones: int = 50) -> tuple[LocalField, PlanSettings]:
             zone = shapely.Point(cx, cy).buffer(size / 2)
         if all(zone.distance(other) > 60 for other in placed):
             placed.append(zone)
-    field = LocalField(FRAME, shapely.box(0, 0, 3000, 3000), tuple(placed), (50.0, 50.0))
+    field = LocalField(FRAME, shapely.box(0, 0, side_m, side_m), tuple(placed), (50.0, 50.0))
     return field, PlanSettings(seed=1, n1=4200, resolution_m=1.0)
 
 
@@ -90,11 +102,120 @@ def run_case(name: str, queue) -> None:
     })
 
 
+REPO = Path(__file__).resolve().parents[1]
+# Zones per km² of the 3 km field, for the scaling fields.
+ZONE_DENSITY = 50 / 9.0
+LAUNCHER = ("import atexit, resource, sys; atexit.register(lambda: sys.stderr.write("
+            "'PEAK_RSS_KB %d\\n' % resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)); "
+            "from chaosmission.cli import main; sys.argv[0] = 'chaosmission'; sys.exit(main())")
+
+
+def field_file(field: LocalField, path: Path) -> Path:
+    """Write a local field as a GeoJSON file the CLI reads (lon/lat, roles)."""
+    frame = field.frame
+    lon, lat = frame.to_geo(np.array([field.home[0]]), np.array([field.home[1]]))
+    features = [{"type": "Feature", "properties": {"role": "geofence"},
+                 "geometry": shapely.geometry.mapping(frame.geometry_to_geo(field.geofence))},
+                *({"type": "Feature", "properties": {"role": "nofly"},
+                   "geometry": shapely.geometry.mapping(frame.geometry_to_geo(zone))}
+                  for zone in field.nofly),
+                {"type": "Feature", "properties": {"role": "home"},
+                 "geometry": {"type": "Point", "coordinates": [float(lon[0]), float(lat[0])]}}]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def command_cases(sizes: list[float], folder: Path) -> list[tuple[str, Path]]:
+    """The fields the whole command runs on, as files."""
+    cases = [("paper_case", REPO / "missions" / "paper_case.geojson"),
+             ("farm", REPO / "missions" / "farm.geojson")]
+    big, _ = big_field()
+    cases.append(("3 km x 3 km, 50 zones", field_file(big, folder / "big.geojson")))
+    for km2 in sizes:
+        side = 1000.0 * km2**0.5
+        field, _ = big_field(max(1, round(ZONE_DENSITY * km2)), side)
+        cases.append((f"{km2:g} km²", field_file(field, folder / f"square-{km2:g}.geojson")))
+    return cases
+
+
+def pip_pass_s(path: Path) -> tuple[float, int]:
+    """One point-in-polygon pass over the grid the CLI plans this field on (its margins
+    and PX4's tracking allowance), and the number of cells."""
+    from chaosmission.field import load_field
+    from chaosmission.grid import rasterize
+    from chaosmission.pipeline import (
+        DEFAULT_FENCE_MARGIN_M,
+        DEFAULT_NOFLY_MARGIN_M,
+        tracking_allowance,
+    )
+    from chaosmission.projection import project_field
+
+    field = load_field(str(path))
+    local = project_field(field.geofence, field.nofly, field.home)
+    allowance = tracking_allowance("px4")
+    grid = rasterize(local, 1.0, DEFAULT_FENCE_MARGIN_M + allowance,
+                     DEFAULT_NOFLY_MARGIN_M + allowance)
+    cu, cv = grid.cell_centres()
+    region = grid.free_region
+    shapely.prepare(region)
+    start = time.perf_counter()
+    shapely.contains_xy(region, cu.ravel(), cv.ravel())
+    return time.perf_counter() - start, int(grid.free.size)
+
+
+def run_command(path: Path, out: Path) -> tuple[float, float, dict]:
+    """Run ``chaosmission plan`` in a fresh process: wall seconds, peak RSS (MB), timings."""
+    argv = [sys.executable, "-c", LAUNCHER, "plan", str(path), "--seed", "4",
+            "--endurance-min", "60", "--out", str(out)]
+    start = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - start
+    rss = next(int(line.split()[1]) for line in done.stderr.splitlines()
+               if line.startswith("PEAK_RSS_KB"))
+    timings = json.loads((out / "report.json").read_text())["timings_s"]
+    return wall, rss / 1024, timings
+
+
+def command_main(sizes: list[float]) -> None:
+    """The whole command on every field, with the pass measured in the same run."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for name, path in command_cases(sizes, folder):
+            pip, cells = pip_pass_s(path)
+            wall, rss, timings = run_command(path, folder / "out")
+            stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
+                                                                    key=lambda kv: -kv[1]))
+            print(f"{name}: {cells:,} cells; command {wall:.2f} s = {wall / pip:.1f} passes "
+                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB; stages (s): {stages}", flush=True)
+
+
+def imports_main() -> None:
+    """What each heavy import costs, alone, in a fresh interpreter."""
+    for what in ("chaosmission.cli; chaosmission.cli.build_parser()", "numpy", "shapely",
+                 "pyproj", "scipy.sparse.csgraph", "scipy.ndimage", "matplotlib.figure",
+                 "mavsdk.asyncio", "pymavlink.dialects.v20.common"):
+        code = f"import time; t = time.perf_counter(); import {what}; " \
+               "print(time.perf_counter() - t)"
+        runs = [float(subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                     text=True, check=True).stdout) for _ in range(3)]
+        print(f"import {what}: {min(runs):.3f} s (best of 3)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", choices=sorted(CASES), action="append")
     parser.add_argument("--json", action="store_true", help="print JSON rows")
+    parser.add_argument("--command", action="store_true", help="time the whole command")
+    parser.add_argument("--sizes", default="0.25,1,4,9,16",
+                        help="km² of the scaling fields for --command")
+    parser.add_argument("--imports", action="store_true", help="time the heavy imports")
     args = parser.parse_args()
+    if args.command:
+        command_main([float(v) for v in args.sizes.split(",") if v])
+        return
+    if args.imports:
+        imports_main()
+        return
     ctx = multiprocessing.get_context("spawn")
     for name in args.case or ["paper", "big"]:
         queue = ctx.Queue()

@@ -21,7 +21,7 @@ counter-clockwise, so that a field aligned at that angle has axis-aligned cells.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -171,3 +171,38 @@ def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
     np.add.at(marks, (row, first), 1)
     np.add.at(marks, (row, last), -1)
     return np.cumsum(marks[:, :cols], axis=1) == 0
+
+
+# Unreachable pockets of free cells (cut off from the rest by the margins) are dropped when
+# together they hold at most this share of the free area; a field split into larger parts
+# is refused (coverage.check_connected), since no safe flight joins them.
+MAX_UNREACHABLE_SHARE = 0.01
+
+
+@dataclass(frozen=True)
+class Reachable:
+    """The grid with only its largest connected piece of free cells, and what was dropped."""
+
+    grid: Grid
+    dropped_m2: float
+    dropped_pieces: int
+
+
+def reachable(grid: Grid, max_share: float = MAX_UNREACHABLE_SHARE) -> Reachable:
+    """Keep the largest edge-connected piece of free cells when the others are pockets.
+
+    The margins (with the tracking allowance) can cut a few square metres off behind a
+    no-fly zone's corner; a drone cannot reach them safely, and refusing the whole field
+    for them helps nobody. Larger parts are kept, for the planner to refuse by name.
+    """
+    from scipy.ndimage import label  # the planner loads scipy anyway; plan-less commands not
+
+    labels, count = label(grid.free)
+    if count <= 1:
+        return Reachable(grid, 0.0, 0)
+    sizes = np.bincount(labels.ravel())[1:]
+    main = int(np.argmax(sizes)) + 1
+    dropped = int(sizes.sum() - sizes[main - 1])
+    if dropped > max_share * sizes.sum():
+        return Reachable(grid, 0.0, 0)
+    return Reachable(replace(grid, free=labels == main), dropped * grid.cell_area_m2, count - 1)

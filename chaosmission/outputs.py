@@ -94,6 +94,8 @@ def report(plan: Plan) -> dict:
         "transition_share": m.transition_share,
         "path_length_m": m.path_length_m,
         "free_area_m2": m.free_area_m2,
+        "unreachable_m2": plan.unreachable_m2,
+        "unreachable_pieces": plan.unreachable_pieces,
         "swath_m": m.swath_m,
         "coverage_fraction": m.coverage_fraction,
         "lawnmower_ratio": m.lawnmower_ratio,

@@ -23,7 +23,7 @@ from chaosmission.decomposition import Decomposition, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
 from chaosmission.flight_model import FlightModel
-from chaosmission.grid import Grid, rasterize
+from chaosmission.grid import Grid, rasterize, reachable
 from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
 from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
 from chaosmission.projection import LocalField, project_field
@@ -131,6 +131,9 @@ class Plan:
     gate: GateResult
     timings_s: dict[str, float] = field(default_factory=dict)
     original: LocalField | None = None
+    #: Free area in pockets the margins cut off from the rest, left out (grid.reachable).
+    unreachable_m2: float = 0.0
+    unreachable_pieces: int = 0
 
     def check(self, points_xy: np.ndarray, describe=None) -> GateResult:
         """The safety gate for any polyline of this plan (local metres): see :func:`gate`."""
@@ -178,9 +181,10 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     if not (math.isfinite(settings.tracking_allowance_m) and settings.tracking_allowance_m >= 0):
         raise PlanningError(f"tracking allowance {settings.tracking_allowance_m} m: must be a "
                             "finite distance >= 0")
-    grid = _timed(timings, "rasterize", lambda: rasterize(
+    kept = _timed(timings, "rasterize", lambda: reachable(rasterize(
         local, settings.resolution_m, settings.fence_clearance_m, settings.nofly_clearance_m,
-        settings.grid_angle))
+        settings.grid_angle)))
+    grid = kept.grid
     parts = _timed(timings, "decompose", lambda: decompose(
         grid, min_side_m=settings.swath_m, method=settings.decomposition))
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
@@ -201,7 +205,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
                                                          settings.flight_model))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
-                checked, timings, original_local)
+                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces)
 
 
 def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:

@@ -85,3 +85,24 @@ def test_negative_margin_and_empty_field_are_errors():
         free_region(field, -1.0, 0.0)
     with pytest.raises(PlanningError, match="no free area"):
         rasterize(field, 1.0, 6.0, 0.0)
+
+
+def test_a_pocket_the_margins_cut_off_is_left_out_and_said_so_but_a_split_field_is_refused():
+    from chaosmission.errors import PlanningError
+    from chaosmission.grid import reachable
+    from chaosmission.pipeline import PlanSettings, plan_field
+
+    # A zone 2 m from the fence's corner: with a 5 m margin each, the corner pocket beyond it
+    # cannot be reached without passing within 5 m of the zone.
+    zone = shapely.box(6, 6, 30, 30)
+    field = LocalField(PAPER_FRAME, shapely.box(-4, -4, 200, 200), (zone,), (150.0, 150.0))
+    grid = rasterize(field, 1.0, 5.0, 5.0, 0.0)
+    kept = reachable(grid)
+    assert kept.dropped_pieces >= 1 and 0 < kept.dropped_m2 < 0.01 * grid.free_area_m2
+    assert kept.grid.free_area_m2 == pytest.approx(grid.free_area_m2 - kept.dropped_m2)
+    plan = plan_field(field, PlanSettings(seed=1, n1=50, fence_margin_m=5, nofly_margin_m=5))
+    assert plan.unreachable_m2 == kept.dropped_m2
+    halves = LocalField(PAPER_FRAME, shapely.box(0, 0, 200, 100),
+                        (shapely.box(95, -10, 105, 110),), (20.0, 20.0))
+    with pytest.raises(PlanningError, match="falls apart into 2 disconnected pieces"):
+        plan_field(halves, PlanSettings(seed=1, n1=50))

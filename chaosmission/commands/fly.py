@@ -34,7 +34,7 @@ from chaosmission.commands.upload import (
 )
 from chaosmission.errors import FlightFailed, PlanningError, SafetyViolation
 from chaosmission.exports import add_mission_options
-from chaosmission.grid import Grid, rasterize
+from chaosmission.grid import Grid, rasterize, reachable
 from chaosmission.items import MissionBundle
 from chaosmission.link import LinkSettings
 from chaosmission.metrics import flown_coverage
@@ -210,10 +210,10 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
                           LocalFrame(lon0, lat0))
     allowance = _number(report.get("tracking_allowance_m", 0.0))
-    grid = rasterize(local, _number(report["resolution_m"], positive=True),
-                     _number(report["fence_margin_m"]) + allowance,
-                     _number(report["nofly_margin_m"]) + allowance,
-                     _number(report["grid_angle_deg"]))
+    grid = reachable(rasterize(local, _number(report["resolution_m"], positive=True),
+                               _number(report["fence_margin_m"]) + allowance,
+                               _number(report["nofly_margin_m"]) + allowance,
+                               _number(report["grid_angle_deg"]))).grid
     lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
     source = "" if lost == 0 else (
         f" (measured on cells rebuilt from the sortie's fence, which hold {abs(lost):.0f} m2 "

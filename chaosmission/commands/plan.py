@@ -175,6 +175,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
           f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
           f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    if plan.unreachable_pieces:
+        print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
+              "pocket(s) that the margins cut off from the rest (no safe way in)")
     print(f"wrote {out}")
     return 0
 
