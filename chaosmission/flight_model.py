@@ -261,24 +261,20 @@ class FlightModel:
 
     def _px4_legs(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
                   chained: bool = False) -> np.ndarray:
-        """Consecutive legs pass on the speed each really reached: a short leg may end
-        below the next corner's speed."""
-        exit_speed = None
-        for _ in range(_CHAIN_PASSES if chained and len(lengths) > 1 else 1):
-            cap = None if exit_speed is None else np.concatenate([[0.0], exit_speed[:-1]])
-            (base, corner, fast, turn, lag), exit_speed = self._px4_profile(
-                lengths, start_turn, end_turn, cap)
+        base, corner, fast, turn, lag = self.px4_terms(lengths, start_turn, end_turn, chained)
         return (base + PX4_CORNER_S * corner + PX4_CORNER_FAST_S * fast
                 + PX4_TURN_S_PER_DEG * turn + PX4_LAG_S * lag)
 
-    def px4_terms(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray
-                  ) -> tuple[np.ndarray, ...]:
-        """PX4 leg times without the fitted terms, and the fitted terms' factors
-        (consecutive legs): 1 for a leg that starts at a corner; then, in proportion to the
-        cruise speed (from PX4_FIT_SPEED_M_S), the same, the turn there (degrees, scaled to
-        MPC_YAWRAUTO_MAX = 45) and the share of the velocity loop's lag the leg sees."""
+    def px4_terms(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
+                  chained: bool = True) -> tuple[np.ndarray, ...]:
+        """PX4 leg times without the fitted terms, and the fitted terms' factors: 1 for a
+        leg that starts at a corner; then, in proportion to the cruise speed (from
+        PX4_FIT_SPEED_M_S), the same, the turn there (degrees, scaled to MPC_YAWRAUTO_MAX =
+        45) and the share of the velocity loop's lag the leg sees. Consecutive legs
+        (``chained``) pass on the speed each really reached: a short leg may end below the
+        next corner's speed."""
         exit_speed = None
-        for _ in range(_CHAIN_PASSES if len(lengths) > 1 else 1):
+        for _ in range(_CHAIN_PASSES if chained and len(lengths) > 1 else 1):
             cap = None if exit_speed is None else np.concatenate([[0.0], exit_speed[:-1]])
             terms, exit_speed = self._px4_profile(lengths, start_turn, end_turn, cap)
         return terms
