@@ -160,9 +160,7 @@ def leg_data(bundle: MissionBundle, record: FlightRecord) -> tuple[np.ndarray, .
     points = facts.points_xy  # home, the waypoints, home again (the landing)
     measured = np.diff([record.reached_s[i.seq] for i in waypoints])
     model = fm.FlightModel(bundle.firmware, facts.speed_m_s)
-    lengths = np.hypot(*np.diff(points, axis=0).T)
-    turns = fm.turn_angles(points)
-    start, end = np.concatenate([[fm.REST], turns]), np.concatenate([turns, [fm.REST]])
+    lengths, start, end = fm.polyline_legs(points)
     legs = slice(1, len(measured) + 1)
     if bundle.firmware == "px4":
         base, *terms = model.px4_terms(lengths, start, end)

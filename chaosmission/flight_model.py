@@ -39,7 +39,7 @@ sized with a reserve on top of this estimate (``--endurance-min`` is after the r
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -94,6 +94,7 @@ PX4_PARAMETERS = _table(
     P("GF_ACTION", 2.0, 1.0, "", "what a geofence breach does (0 none)"),
     P("GF_MAX_HOR_DIST", 0.0, 1.0, "m", "horizontal distance limit from home (0 off)"),
     P("GF_MAX_VER_DIST", 0.0, 1.0, "m", "altitude limit above home (0 off)"),
+    P("GF_PREDICT", 0.0, 1.0, "", "predictive geofence on the braking distance (0 off)"),
 )
 #: ArduCopter 4.7 defaults (AC_WPNav.cpp, AC_Fence.cpp, ArduCopter/config.h, Parameters.cpp).
 ARDUPILOT_PARAMETERS = _table(
@@ -160,15 +161,28 @@ class SortieTime:
         return self.takeoff_s + self.legs_s + self.landing_s
 
 
+def _turn_deg(heading_change: np.ndarray) -> np.ndarray:
+    """A heading change in radians as a turn of 0 to 180 degrees, whichever way round."""
+    return np.degrees(np.abs((heading_change + np.pi) % (2 * np.pi) - np.pi))
+
+
 def turn_angles(points: np.ndarray) -> np.ndarray:
     """Heading change at each inner vertex of a polyline, in degrees (0 straight on, 180 a
     reversal); a zero-length leg counts as a reversal, since the vehicle stops there."""
     delta = np.diff(np.asarray(points, float).reshape(-1, 2), axis=0)
     lengths = np.hypot(delta[:, 0], delta[:, 1])
-    heading = np.arctan2(delta[:, 1], delta[:, 0])
-    angle = np.degrees(np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi))
+    angle = _turn_deg(np.diff(np.arctan2(delta[:, 1], delta[:, 0])))
     stopped = (lengths[:-1] < 1e-9) | (lengths[1:] < 1e-9)
     return np.where(stopped, 180.0, angle)
+
+
+def polyline_legs(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each leg of a polyline flown from rest to rest: its length and the turns at its
+    start and end (:data:`REST` at the polyline's two ends)."""
+    points = np.asarray(points, float).reshape(-1, 2)
+    lengths = np.hypot(*np.diff(points, axis=0).T)
+    turns = turn_angles(points)
+    return lengths, np.concatenate([[REST], turns]), np.concatenate([turns, [REST]])
 
 
 def _ramp_s(delta_v: np.ndarray, accel: float, jerk: float) -> np.ndarray:
@@ -176,6 +190,17 @@ def _ramp_s(delta_v: np.ndarray, accel: float, jerk: float) -> np.ndarray:
     dv = np.maximum(delta_v, 0.0)
     return np.where(dv >= accel * accel / jerk, dv / accel + accel / jerk,
                     2.0 * np.sqrt(dv / jerk))
+
+
+def _largest_not_over(over: Callable[[np.ndarray], np.ndarray], low: np.ndarray,
+                      high: np.ndarray) -> np.ndarray:
+    """Per element, the largest value in [low, high] for which ``over`` (monotone: False
+    then True) is still False, by :data:`_BISECTIONS` halvings; ``low`` where none is."""
+    for _ in range(_BISECTIONS):
+        middle = (low + high) / 2.0
+        past = over(middle)
+        low, high = np.where(past, low, middle), np.where(past, middle, high)
+    return low
 
 
 @dataclass(frozen=True)
@@ -218,14 +243,9 @@ class FlightModel:
 
     def leg_times(self, points: np.ndarray) -> np.ndarray:
         """Seconds of each leg of a waypoint polyline flown at rest at both ends."""
-        points = np.asarray(points, float).reshape(-1, 2)
-        if len(points) < 2:
+        if len(np.asarray(points).reshape(-1, 2)) < 2:
             return np.zeros(0)
-        lengths = np.hypot(*np.diff(points, axis=0).T)
-        turns = turn_angles(points)
-        start = np.concatenate([[REST], turns])
-        end = np.concatenate([turns, [REST]])
-        return self._legs(lengths, start, end, chained=True)
+        return self._legs(*polyline_legs(points), chained=True)
 
     def candidate_times(self, start: tuple[float, float], previous: tuple[float, float] | None,
                         ends: np.ndarray) -> np.ndarray:
@@ -240,7 +260,7 @@ class FlightModel:
         else:
             incoming = math.atan2(start[1] - previous[1], start[0] - previous[0])
             outgoing = np.arctan2(delta[:, 1], delta[:, 0])
-            turn = np.degrees(np.abs((outgoing - incoming + np.pi) % (2 * np.pi) - np.pi))
+            turn = _turn_deg(outgoing - incoming)
             turn = np.where(lengths < 1e-9, 180.0, turn)
         return self._legs(lengths, turn, np.full(len(ends), 90.0))
 
@@ -327,12 +347,9 @@ class FlightModel:
         def needed(peak: np.ndarray) -> np.ndarray:
             return (entry + peak) / 2.0 * _ramp_s(peak - entry, accel, jerk) + brake_from(peak)
 
-        low, high = entry.copy(), np.full_like(entry, v_max)
+        high = np.full_like(entry, v_max)
         reaches = needed(high) <= travel
-        for _ in range(_BISECTIONS):
-            middle = (low + high) / 2.0
-            over = needed(middle) > travel
-            high, low = np.where(over, middle, high), np.where(over, low, middle)
+        low = _largest_not_over(lambda v: needed(v) > travel, entry, high)
         peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
         final = np.clip(switch, 1e-3, peak)
         braking = np.where(peak > final, (peak - final) / accel + b / (2.0 * accel)
@@ -355,11 +372,9 @@ class FlightModel:
         full_s = v_max / accel + accel / jerk if v_max >= accel * accel / jerk else (
             2.0 * math.sqrt(v_max / jerk))
         full_m = v_max * full_s / 2.0
-        low, high = np.zeros_like(lengths), np.full_like(lengths, v_max)
-        for _ in range(_BISECTIONS):  # peak speed of legs too short to reach the cruise
-            middle = (low + high) / 2.0
-            over = middle * _ramp_s(middle, accel, jerk) > lengths
-            high, low = np.where(over, middle, high), np.where(over, low, middle)
+        low = _largest_not_over(  # peak speed of legs too short to reach the cruise
+            lambda v: v * _ramp_s(v, accel, jerk) > lengths, np.zeros_like(lengths),
+            np.full_like(lengths, v_max))
         short = lengths < 2.0 * full_m
         ramp_s = np.where(short, _ramp_s(low, accel, jerk), full_s)
         rest_to_rest = np.where(short, 2.0 * ramp_s, lengths / v_max + full_s)
@@ -398,13 +413,8 @@ class FlightModel:
                     & (2.0 * speed * cos_h < self.cruise_m_s)
                     & (2.0 * acc * sin_h < corner_accel))
 
-        low, high = np.zeros_like(longest), longest.copy()
-        whole = fits(high)
-        for _ in range(_BISECTIONS):
-            middle = (low + high) / 2.0
-            ok = fits(middle)
-            low, high = np.where(ok, middle, low), np.where(ok, high, middle)
-        return np.where(np.isnan(turn_deg), 0.0, np.where(whole, longest, low))
+        low = _largest_not_over(lambda tau: ~fits(tau), np.zeros_like(longest), longest)
+        return np.where(np.isnan(turn_deg), 0.0, np.where(fits(longest), longest, low))
 
     # -- vertical phases and whole sorties -----------------------------------------------
 
