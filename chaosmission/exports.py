@@ -47,7 +47,7 @@ from chaosmission.items import MissionBundle, MissionItem
 from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
 from chaosmission.outputs import finite_or_none, report, write_json
 from chaosmission.pipeline import Plan, PlanSettings
-from chaosmission.preflight import SortieNeeds, requirements, sortie_needs
+from chaosmission.preflight import SortieNeeds, parameters_report, sortie_needs
 from chaosmission.projection import LocalFrame, frame_centred_on
 from chaosmission.qgc_plan import write_plan
 from chaosmission.safety import check_bundle
@@ -495,17 +495,12 @@ def patrol_needs(patrol: Patrol, settings: MissionSettings,
     """What the patrol's most demanding sortie asks of the vehicle's parameters."""
     home = patrol.home_xy
     each = [sortie_needs(settings.firmware, settings.speed_m_s, settings.altitude_m, home,
-                         s.xy, tracking_allowance_m, s.end_used == "rtl")
+                         s.xy, tracking_allowance_m)
             for s in patrol.sorties]
     return SortieNeeds(settings.firmware, settings.speed_m_s, settings.altitude_m,
                        max((n.farthest_m for n in each), default=0.0),
                        max((n.first_waypoint_m for n in each), default=0.0),
-                       tracking_allowance_m, any(n.ends_with_rtl for n in each))
-
-
-def parameters_report(needs: SortieNeeds) -> list[dict]:
-    """The vehicle parameters a plan relies on, at the firmware's defaults elsewhere."""
-    return [{"name": r.name, "needed": r.needed, "why": r.why} for r in requirements(needs)]
+                       tracking_allowance_m)
 
 
 def fence_fit_report(fit: FieldFit | None) -> dict | None:

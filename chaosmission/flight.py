@@ -38,7 +38,7 @@ from chaosmission.errors import FlightFailed, LinkLost
 from chaosmission.fence import fence_polygons
 from chaosmission.items import MAV, MissionBundle
 from chaosmission.projection import LocalFrame
-from chaosmission.upload import VehicleSession
+from chaosmission.upload import VehicleSession, autopilot_message
 
 POSITION_RATE_HZ = 10.0
 #: How long to keep asking a freshly booted autopilot to arm (wall seconds).
@@ -97,13 +97,11 @@ class FlightRecord:
 
 
 def _command(target: int, command: int, *params: float) -> MavlinkMessage:
+    """COMMAND_LONG ``command`` to the autopilot, with ``params`` (the rest 0)."""
     values = [*params, *([0.0] * (7 - len(params)))]
-    fields = {"target_system": target, "target_component": MAV.MAV_COMP_ID_AUTOPILOT1,
-              "command": command, "confirmation": 0,
-              **{f"param{k + 1}": float(v) for k, v in enumerate(values)}}
-    return MavlinkMessage(message_name="COMMAND_LONG", system_id=0, component_id=0,
-                          target_system_id=target, target_component_id=MAV.MAV_COMP_ID_AUTOPILOT1,
-                          fields_json=json.dumps(fields))
+    return autopilot_message("COMMAND_LONG", target, {
+        "command": command, "confirmation": 0,
+        **{f"param{k + 1}": float(v) for k, v in enumerate(values)}})
 
 
 class _Recorder:

@@ -40,10 +40,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chaosmission.errors import SafetyViolation
 from chaosmission.flight_model import FIRMWARE_PARAMETERS, FlightModel, SortieTime
 from chaosmission.items import MAV, MissionBundle
 from chaosmission.mission import MissionSettings
 from chaosmission.projection import LocalFrame
+from chaosmission.safety import check_bundle
 from chaosmission.sortie_geojson import sortie_path
 
 # ArduPilot's WPNAV_WP_SPEED_MIN (libraries/AC_WPNav/AC_WPNav.h), in m/s.
@@ -63,7 +65,6 @@ class SortieNeeds:
     farthest_m: float
     first_waypoint_m: float
     tracking_allowance_m: float
-    ends_with_rtl: bool
 
 
 @dataclass(frozen=True)
@@ -209,7 +210,7 @@ RULES: tuple[Rule, ...] = (_fence_enforced, _distance_fences, _return_altitude,
 
 def checked_parameters(firmware: str) -> tuple[str, ...]:
     """Every parameter the rules and the flight model read, to fetch from a vehicle."""
-    return (*FIRMWARE_PARAMETERS[firmware], *(("GF_PREDICT",) if firmware == "px4" else ()))
+    return tuple(FIRMWARE_PARAMETERS[firmware])
 
 
 def requirements(needs: SortieNeeds, values: Mapping[str, float] | None = None
@@ -220,11 +221,15 @@ def requirements(needs: SortieNeeds, values: Mapping[str, float] | None = None
     values = dict(values or {})
 
     def get(name: str) -> float:
-        if name in values:
-            return float(values[name])
-        return table[name].default if name in table else 0.0
+        return float(values.get(name, table[name].default))
 
     return [req for rule in RULES for req in rule(needs, get)]
+
+
+def parameters_report(needs: SortieNeeds) -> list[dict[str, str]]:
+    """The vehicle parameters a plan relies on, as report.json and ``show`` list them
+    (the firmware's defaults standing in for a vehicle)."""
+    return [{"name": r.name, "needed": r.needed, "why": r.why} for r in requirements(needs)]
 
 
 def check(needs: SortieNeeds, values: Mapping[str, float]) -> list[ParamProblem]:
@@ -240,15 +245,13 @@ def check(needs: SortieNeeds, values: Mapping[str, float]) -> list[ParamProblem]
 
 def sortie_needs(firmware: str, speed_m_s: float, altitude_m: float,
                  home_xy: tuple[float, float], points_xy: np.ndarray,
-                 tracking_allowance_m: float, ends_with_rtl: bool) -> SortieNeeds:
+                 tracking_allowance_m: float) -> SortieNeeds:
     """The needs of a sortie flying ``points_xy`` (local metres, home first)."""
     points = np.asarray(points_xy, float).reshape(-1, 2)
     offsets = np.hypot(points[:, 0] - home_xy[0], points[:, 1] - home_xy[1])
     first = float(offsets[1]) if len(offsets) > 1 else 0.0
     return SortieNeeds(firmware, speed_m_s, altitude_m, float(offsets.max(initial=0.0)),
-                       first, tracking_allowance_m, ends_with_rtl)
-
-
+                       first, tracking_allowance_m)
 
 
 @dataclass(frozen=True)
@@ -301,7 +304,19 @@ def bundle_time(facts: MissionFacts, values: Mapping[str, float] | None = None) 
     return model.sortie_time(facts.points_xy, facts.altitude_m, end)
 
 
+def legs_clearance_m(bundle: MissionBundle) -> float:
+    """How far the mission's legs keep from its own fence and no-fly zones (0 where they
+    do not pass the safety gate): how far a vehicle flying a plan from another tool may
+    stray from them."""
+    try:
+        gate = check_bundle(bundle)
+    except SafetyViolation:
+        return 0.0
+    clearance = min(gate.min_fence_clearance_m, gate.min_nofly_clearance_m)
+    return round(clearance, 2) if math.isfinite(clearance) else 0.0
+
+
 def bundle_needs(facts: MissionFacts, tracking_allowance_m: float) -> SortieNeeds:
     """What the mission asks of the vehicle's parameters."""
     return sortie_needs(facts.firmware, facts.speed_m_s, facts.altitude_m, (0.0, 0.0),
-                        facts.points_xy, tracking_allowance_m, facts.end == "rtl")
+                        facts.points_xy, tracking_allowance_m)

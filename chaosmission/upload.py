@@ -129,6 +129,15 @@ def stored_as(item: MissionItem, firmware: str) -> MissionItem:
     return replace(item, frame=frame, param4=param4)
 
 
+def autopilot_message(name: str, target: int, fields: dict[str, object]) -> MavlinkMessage:
+    """MAVLink message ``name`` with ``fields``, addressed to system ``target``'s autopilot,
+    for MavlinkDirect: what MissionRaw and Action do not send themselves."""
+    addressed = {"target_system": target, "target_component": MAV.MAV_COMP_ID_AUTOPILOT1}
+    return MavlinkMessage(message_name=name, system_id=0, component_id=0,
+                          target_system_id=target, target_component_id=MAV.MAV_COMP_ID_AUTOPILOT1,
+                          fields_json=json.dumps({**addressed, **fields}))
+
+
 _FIRMWARE_OF_AUTOPILOT = {Autopilot.PX4: "px4", Autopilot.ARDUPILOT: "ardupilot"}
 
 ProgressCallback = Callable[[str, int, int], None]
@@ -749,21 +758,8 @@ class VehicleSession:
         the vehicle's MISSION_ACK (or the read-back, if the ack is lost) confirms it.
         """
         assert self.watch is not None
-        target = await self.system.get_system_id()
-        message = MavlinkMessage(
-            message_name="MISSION_CLEAR_ALL",
-            system_id=0,
-            component_id=0,
-            target_system_id=target,
-            target_component_id=MAV.MAV_COMP_ID_AUTOPILOT1,
-            fields_json=json.dumps(
-                {
-                    "target_system": target,
-                    "target_component": MAV.MAV_COMP_ID_AUTOPILOT1,
-                    "mission_type": stage.mission_type,
-                }
-            ),
-        )
+        message = autopilot_message("MISSION_CLEAR_ALL", await self.system.get_system_id(),
+                                    {"mission_type": stage.mission_type})
         for _ in range(MAVSDK_RETRIES):
             with contextlib.suppress(MavlinkDirectError):
                 await self._direct.send_message(message)

@@ -3,11 +3,11 @@
 Ground stations read parameters before flying (mavsdk reads the takeoff altitude;
 ``chaosmission upload`` checks fences, speed limits, the acceptance radius and the
 flight-time model's parameters). The table holds the firmware's defaults for every
-parameter chaosmission reads (:data:`chaosmission.flight_model.FIRMWARE_PARAMETERS` and the
-pre-flight check's), plus the three the mock's own flight uses, all as REAL32 values so that
-the PX4 byte-wise and ArduPilot C-cast encodings agree. ``VehicleConfig.params`` overrides
-defaults; PARAM_SET changes a value (and the flight's clock uses it); unknown names get no
-answer, as on the real autopilots.
+parameter chaosmission reads (:data:`chaosmission.flight_model.FIRMWARE_PARAMETERS`, the
+flight model's and the pre-flight check's), plus the three the mock's own flight uses, all
+as REAL32 values so that the PX4 byte-wise and ArduPilot C-cast encodings agree.
+``VehicleConfig.params`` overrides defaults; PARAM_SET changes a value (and the flight's
+clock uses it); unknown names get no answer, as on the real autopilots.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 from typing import Any
 
 from chaosmission.flight_model import FIRMWARE_PARAMETERS
-from chaosmission.preflight import checked_parameters
 from sitl_mock.config import Flavour, SimulatorError, VehicleConfig
 from sitl_mock.link import MAV
 
@@ -23,7 +22,6 @@ from sitl_mock.link import MAV
 # take-off altitude, cruise speed, RTL altitude.
 PX4_FLIGHT = {"MIS_TAKEOFF_ALT": 1.0, "MPC_XY_CRUISE": 1.0, "RTL_RETURN_ALT": 1.0}
 ARDUPILOT_FLIGHT = {"PILOT_TKOFF_ALT": 100.0, "WPNAV_SPEED": 100.0, "RTL_ALT": 100.0}
-EXTRA_DEFAULTS = {"GF_PREDICT": 0.0}
 
 
 class ParameterTable:
@@ -32,9 +30,8 @@ class ParameterTable:
     def __init__(self, config: VehicleConfig) -> None:
         firmware = config.flavour.value
         self._scales = PX4_FLIGHT if config.flavour is Flavour.PX4 else ARDUPILOT_FLIGHT
-        table = FIRMWARE_PARAMETERS[firmware]
-        self._values = {name: table[name].default if name in table else EXTRA_DEFAULTS[name]
-                        for name in checked_parameters(firmware)}
+        self._values = {name: entry.default
+                        for name, entry in FIRMWARE_PARAMETERS[firmware].items()}
         self._takeoff, self._cruise, self._rtl = self._scales
         si_values = (config.takeoff_altitude, config.speed, config.rtl_altitude)
         for name, value in zip(self._scales, si_values, strict=True):

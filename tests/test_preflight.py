@@ -10,14 +10,12 @@ from chaosmission.preflight import SortieNeeds, check, checked_parameters, requi
 
 def needs(firmware: str = "px4", **changes: object) -> SortieNeeds:
     base = {"firmware": firmware, "speed_m_s": 8.0, "altitude_m": 40.0, "farthest_m": 238.0,
-            "first_waypoint_m": 26.0, "tracking_allowance_m": 3.0, "ends_with_rtl": False}
+            "first_waypoint_m": 26.0, "tracking_allowance_m": 3.0}
     return SortieNeeds(**{**base, **changes})
 
 
 def defaults(firmware: str, **changes: float) -> dict[str, float]:
     values = {name: entry.default for name, entry in FIRMWARE_PARAMETERS[firmware].items()}
-    if firmware == "px4":
-        values["GF_PREDICT"] = 0.0
     return {**values, **changes}
 
 

@@ -25,6 +25,7 @@ from chaosmission.commands.upload import (
     Sortie,
     add_link_options,
     check_safe,
+    plan_report,
     preflight,
     resolve_sortie,
     sayer,
@@ -111,11 +112,11 @@ def flight_line(sortie: Sortie, track: FlightRecord) -> str:
 
 def _margins(sortie: Sortie) -> tuple[str, str]:
     """" (margin 5 m)" texts from the plan folder's report, or nothing."""
+    report = plan_report(sortie) or {}
     try:
-        report = json.loads((sortie.path.parent / "report.json").read_text())
         return (f" (margin {float(report['fence_margin_m']):g} m)",
                 f" (margin {float(report['nofly_margin_m']):g} m)")
-    except (OSError, ValueError, KeyError, TypeError):
+    except (ValueError, KeyError, TypeError):
         return "", ""
 
 

@@ -11,17 +11,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from chaosmission.errors import FieldError, SafetyViolation
+from chaosmission.errors import FieldError
 from chaosmission.fence import fence_shapes
-from chaosmission.preflight import bundle_needs, bundle_time, mission_facts, requirements
+from chaosmission.preflight import (
+    bundle_needs,
+    bundle_time,
+    legs_clearance_m,
+    mission_facts,
+    parameters_report,
+)
 from chaosmission.qgc_plan import read_plan
-from chaosmission.safety import check_bundle
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -170,19 +174,8 @@ def plan_file_summary(path: Path) -> dict[str, Any]:
                   "exclusions": sum(not s.inclusion for s in shapes),
                   "items": len(bundle.fence)},
         "rally": len(bundle.rally),
-        "vehicle_parameters": [{"name": r.name, "needed": r.needed, "why": r.why}
-                               for r in requirements(bundle_needs(facts, _clearance(bundle)))],
+        "vehicle_parameters": parameters_report(bundle_needs(facts, legs_clearance_m(bundle))),
     }
-
-
-def _clearance(bundle) -> float:
-    """How far the mission's legs keep from its own fence: what the vehicle may stray."""
-    try:
-        gate = check_bundle(bundle)
-    except SafetyViolation:
-        return 0.0
-    clearance = min(gate.min_fence_clearance_m, gate.min_nofly_clearance_m)
-    return round(clearance, 2) if math.isfinite(clearance) else 0.0
 
 
 def plan_file_text(summary: dict[str, Any]) -> str:

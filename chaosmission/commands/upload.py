@@ -42,6 +42,7 @@ from chaosmission.preflight import (
     bundle_time,
     check,
     checked_parameters,
+    legs_clearance_m,
     mission_facts,
 )
 from chaosmission.qgc_plan import read_plan
@@ -201,20 +202,17 @@ async def preflight(vehicle: VehicleSession, sortie: Sortie, args: argparse.Name
 def tracking_allowance(sortie: Sortie) -> float:
     """How far the vehicle may stray from the sortie's legs: the allowance it was planned
     with (its folder's report.json), else how far its legs keep from its own fence."""
-    report = _report(sortie)
-    allowance = report.get("tracking_allowance_m") if report else None
+    allowance = (plan_report(sortie) or {}).get("tracking_allowance_m")
     if isinstance(allowance, int | float) and math.isfinite(allowance) and allowance >= 0:
         return float(allowance)
-    gate = check_bundle(sortie.bundle)
-    clearance = min(gate.min_fence_clearance_m, gate.min_nofly_clearance_m)
-    return round(clearance, 2) if math.isfinite(clearance) else 0.0
+    return legs_clearance_m(sortie.bundle)
 
 
 def endurance_problem(sortie: Sortie, facts: MissionFacts, values: dict[str, float],
                       args: argparse.Namespace) -> list[str]:
     """A line if the sortie, timed with the vehicle's own flight parameters, outlasts the
     endurance it was planned for (its report's, else --endurance-min)."""
-    report = _report(sortie) or {}
+    report = plan_report(sortie) or {}
     planned = (report.get("patrol") or {}).get("endurance_min")
     endurance = planned if isinstance(planned, int | float) else getattr(
         args, "endurance_min", None) or DEFAULT_ENDURANCE_MIN
@@ -226,7 +224,7 @@ def endurance_problem(sortie: Sortie, facts: MissionFacts, values: dict[str, flo
             "again for this vehicle or with a shorter --endurance-min"]
 
 
-def _report(sortie: Sortie) -> dict | None:
+def plan_report(sortie: Sortie) -> dict | None:
     """The report.json of the sortie's plan folder, when there is a readable one."""
     try:
         content = json.loads((sortie.path.parent / "report.json").read_text(encoding="utf-8"))
