@@ -134,6 +134,8 @@ class _Recorder:
     def _note(self, name: str, fields: dict) -> None:
         if name == "GLOBAL_POSITION_INT":
             self.clock_s = fields["time_boot_ms"] / 1000.0
+            if self.armed and math.isnan(self.armed_s):  # armed before the clock was known
+                self.armed_s = self.clock_s
             if fields["lat"] or fields["lon"]:
                 self.rows.append((self.clock_s, fields["lat"] / 1e7, fields["lon"] / 1e7,
                                   fields["relative_alt"] / 1000.0))
