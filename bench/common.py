@@ -16,7 +16,7 @@ import numpy as np
 import shapely
 
 from chaosmission.coverage import cover
-from chaosmission.decomposition import Rect, SubRegion
+from chaosmission.decomposition import Rect
 from chaosmission.metrics import cumulative_length, cumulative_time, legs_reaching, path_length
 from chaosmission.pipeline import Plan, PlanSettings, plan_field
 from chaosmission.projection import LocalField, LocalFrame
@@ -136,8 +136,11 @@ class UniformPolicy:
     def unfinished(self, decomposition):  # noqa: D102
         return []
 
-    def complete(self, region: SubRegion, point):  # noqa: D102
-        return np.empty((0, 2))
+    def enter(self, rects, point, completing):  # noqa: D102
+        return 0, np.empty((0, 2))
+
+    def has_gaps(self, rect):  # noqa: D102
+        return False
 
 
 def uniform_path(plan: Plan, n1: int, seed: int) -> np.ndarray:

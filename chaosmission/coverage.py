@@ -7,6 +7,9 @@ broken by the next one clockwise (counter-clockwise) around the centre of the fr
 the paper's direction P on its 4-region cycle. ``order="random"`` visits the sub-regions
 in a random order per loop, for more unpredictability, at the price of more transit.
 Sub-regions passed through on the way between two chosen ones get transition steps only.
+A policy's open walk (:func:`cover`) instead moves from stop to stop by the policy's
+straight entries where it has them (see ``CoveragePolicy.enter``), and by transitions
+through the sub-regions between only where it has none.
 
 The covering procedure spends N1 iterations per loop, split in proportion to sub-region
 area (largest remainder, each at least 1), at each sub-region's first visit in a loop;
@@ -28,12 +31,14 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 from chaosmission.chaos import DEFAULT_K, iterate, orbit
-from chaosmission.decomposition import Decomposition, Rect, SubRegion
+from chaosmission.decomposition import Decomposition, Rect
 from chaosmission.errors import PlanningError
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
 ORDERS = ("cw", "ccw", "random")
-START, COVERAGE, TRANSITION, PERIMETER, COMPLETION = 0, 1, 2, 3, 4
+# A policy's open walk offers the move out of a sub-region to this many of the next stops.
+ENTRY_STOPS = 5
+START, COVERAGE, TRANSITION, PERIMETER, COMPLETION, ENTRY = 0, 1, 2, 3, 4, 5
 Point = tuple[float, float]
 
 
@@ -41,7 +46,9 @@ class CoveragePolicy(Protocol):
     """How waypoints are chosen inside a rectangle; the procedure around it is the paper's.
 
     Every point a policy returns lies in the rectangle it was given, so the safety
-    argument of :mod:`chaosmission.transitions` holds for every policy.
+    argument of :mod:`chaosmission.transitions` holds for every policy; an entry's leg
+    from the current point into another sub-region is the one exception, and the policy
+    checks each such leg against the exact free region before it offers it.
     """
 
     def begin(self, start: Point) -> None:
@@ -57,6 +64,13 @@ class CoveragePolicy(Protocol):
     def step(self, rect: Rect, point: Point) -> Point:
         """One transition step into ``rect``."""
 
+    def enter(self, rects: Sequence[Rect], point: Point, completing: bool
+              ) -> tuple[int, np.ndarray]:
+        """A waypoint in one of ``rects`` (and which) reached from ``point`` by one
+        straight leg that the policy has checked lies in the free region, or no waypoint
+        (then the procedure moves towards ``rects[0]`` by the paper's transitions).
+        ``completing``: the completion phase."""
+
     def done(self) -> bool:
         """True once the patrol has reached its goal (e.g. a coverage level)."""
 
@@ -67,8 +81,9 @@ class CoveragePolicy(Protocol):
     def unfinished(self, decomposition: Decomposition) -> list[int]:
         """Sub-regions that still hold uncovered free cells."""
 
-    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
-        """Waypoints that cover every uncovered free cell of ``region`` (may be empty)."""
+    def has_gaps(self, rect: Rect) -> bool:
+        """Whether ``rect`` still holds uncovered free cells (the completion phase comes
+        back to it until it does not)."""
 
 
 class PaperPolicy:
@@ -92,6 +107,11 @@ class PaperPolicy:
         """One iterate of ``rect`` from ``point``."""
         return iterate(rect, point, self.k)
 
+    def enter(self, rects: Sequence[Rect], point: Point, completing: bool
+              ) -> tuple[int, np.ndarray]:
+        """The paper moves between sub-regions by transitions only."""
+        return 0, np.empty((0, 2))
+
     def done(self) -> bool:
         """The paper runs its loops to the end."""
         return False
@@ -104,18 +124,19 @@ class PaperPolicy:
         """The paper does not track coverage, so nothing is known to be unfinished."""
         return []
 
-    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
+    def has_gaps(self, rect: Rect) -> bool:
         """The paper has no completion phase."""
-        return np.empty((0, 2))
+        return False
 
 
 @dataclass(frozen=True)
 class CoveragePath:
     """The planned waypoints in grid-frame metres, with what produced each one.
 
-    ``kind`` is START, COVERAGE or TRANSITION per point; ``region`` the sub-region a point
-    lies in; ``loop`` its loop index. ``transitions`` lists every transition flown, with
-    its number of steps, in order.
+    ``kind`` is START, COVERAGE, TRANSITION, PERIMETER, COMPLETION or ENTRY (a straight
+    free leg into the next sub-region, see ``CoveragePolicy.enter``) per point; ``region``
+    the sub-region a point lies in; ``loop`` its loop index. ``transitions`` lists every
+    transition flown, with its number of steps, in order.
     """
 
     uv: np.ndarray
@@ -158,13 +179,19 @@ def check_connected(decomposition: Decomposition) -> None:
 
 
 def connected_path(decomposition: Decomposition, start: int, order: str,
-                   rng: np.random.Generator, targets: Sequence[int] | None = None,
-                   closed: bool = True) -> list[int]:
-    """A walk from ``start`` visiting every sub-region of ``targets`` (default: all),
-    passing through others where the graph needs it. Closed, it goes on back towards
-    ``start`` (not repeated at the end): the paper's loop. Open, it ends at the last
-    target: a policy's walk from wherever the path is has no reason to head back.
-    """
+                   rng: np.random.Generator, targets: Sequence[int] | None = None
+                   ) -> list[int]:
+    """The paper's loop: a closed walk from ``start`` visiting every sub-region of
+    ``targets`` (default: all), passing through others where the graph needs it, and on
+    back towards ``start`` (not repeated at the end)."""
+    stops = visit_order(decomposition, start, order, rng, targets)
+    return _join(adjacency_matrix(decomposition), stops)
+
+
+def visit_order(decomposition: Decomposition, start: int, order: str,
+                rng: np.random.Generator, targets: Sequence[int] | None = None) -> list[int]:
+    """``start``, then every sub-region of ``targets`` (default: all) in the order the
+    connected-path visits them (see the module docstring)."""
     if order not in ORDERS:
         raise PlanningError(f"order must be one of {', '.join(ORDERS)}, got {order!r}")
     graph = adjacency_matrix(decomposition)
@@ -173,8 +200,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
     wanted[list(range(n)) if targets is None else list(targets)] = True
     wanted[start] = True
     if order == "random":
-        rest = [r for r in rng.permutation(n).tolist() if r != start and wanted[r]]
-        return _join(graph, [start, *rest], closed)
+        return [start, *[r for r in rng.permutation(n).tolist() if r != start and wanted[r]]]
     angles = _angles(decomposition)
     sign = -1.0 if order == "cw" else 1.0
     visited = ~wanted
@@ -189,7 +215,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
         visited[best] = True
         chosen.append(int(best))
         current = int(best)
-    return _join(graph, chosen, closed)
+    return chosen
 
 
 def _angles(decomposition: Decomposition) -> np.ndarray:
@@ -199,14 +225,13 @@ def _angles(decomposition: Decomposition) -> np.ndarray:
     return np.arctan2(centres[:, 1] - centroid[1], centres[:, 0] - centroid[0])
 
 
-def _join(graph: csr_matrix, stops: list[int], closed: bool) -> list[int]:
-    """Connect consecutive stops (and, closed, the last back to the first) by shortest hop
-    paths."""
-    ends = stops + stops[:1] if closed else stops
+def _join(graph: csr_matrix, stops: list[int]) -> list[int]:
+    """Connect consecutive stops, and the last back to the first, by shortest hop paths."""
+    ends = stops + stops[:1]
     walk = [stops[0]]
     for a, b in zip(ends[:-1], ends[1:], strict=True):
         walk.extend(_hop_path(graph, a, b)[1:])
-    return walk[:-1] if closed and len(walk) > 1 else walk  # a closed walk ends at its start
+    return walk[:-1] if len(walk) > 1 else walk  # a closed walk ends at its start
 
 
 def _hop_path(graph: csr_matrix, a: int, b: int) -> list[int]:
@@ -258,35 +283,35 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
     builder.add([start_uv], START, start, 0)
     policy.begin(start_uv)
     walk = connected_path(decomposition, start, order, rng, targets)
+    graph = adjacency_matrix(decomposition)
     for loop in range(loops):
         stops = policy.revisit(decomposition, chosen.tolist())
         if stops is not None:
             if not stops:
                 break
-            open_walk = connected_path(decomposition, builder.region, order, rng, stops,
-                                       closed=False)
-            legs = zip(open_walk, [*open_walk[1:], None], strict=True)
+            _visit(decomposition, graph, visit_order(decomposition, builder.region, order, rng,
+                                                     stops), builder, policy, loop, budget)
         else:
             if loop > 0 and order == "random":
                 walk = connected_path(decomposition, start, order, rng, targets)
-            legs = zip(walk, walk[1:] + walk[:1], strict=True)
-        _loop(decomposition, legs, budget, builder, policy, loop)
+            _loop(decomposition, zip(walk, walk[1:] + walk[:1], strict=True), budget, builder,
+                  policy, loop)
         if policy.done():
             break
     if complete:
         gaps = policy.unfinished(decomposition)
         if gaps:
-            _complete(decomposition,
-                      connected_path(decomposition, builder.region, order, rng, gaps,
-                                     closed=False),
-                      builder, policy)
+            _complete(decomposition, graph,
+                      visit_order(decomposition, builder.region, order, rng, gaps), builder,
+                      policy)
     return builder.build()
 
 
-def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int | None]],
+def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int]],
           budget: np.ndarray, builder: _PathBuilder, policy: CoveragePolicy,
           loop: int) -> None:
-    """One loop: cover each sub-region at its first visit, transit between neighbours."""
+    """One closed loop of the paper: cover each sub-region at its first visit, transit
+    between neighbours."""
     seen: set[int] = set()
     for here, there in legs:
         if here not in seen and budget[here] > 0:
@@ -297,17 +322,73 @@ def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int | None]],
             seen.add(here)
         if policy.done():
             return
-        if there is not None and here != there:
+        if here != there:
             builder.transit(plan_transition(decomposition, here, there), loop)
 
 
-def _complete(decomposition: Decomposition, walk: list[int], builder: _PathBuilder,
-              policy: CoveragePolicy) -> None:
-    """Walk ``walk`` (from the current sub-region, not closed), filling every gap."""
-    for a, b in zip(walk, [*walk[1:], None], strict=True):
-        builder.add(policy.complete(decomposition.subregions[a], builder.last), COMPLETION, a, -1)
-        if b is not None and b != a:
-            builder.transit(plan_transition(decomposition, a, b), -1)
+def _visit(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
+           builder: _PathBuilder, policy: CoveragePolicy, loop: int,
+           budget: np.ndarray) -> None:
+    """One open walk of a policy through ``stops`` (in the connected-path order), covering
+    each with its budget.
+
+    The move out of a sub-region is offered to the policy's ``enter`` with the next
+    ``ENTRY_STOPS`` stops of the order: the stop its waypoint lands in is the next one
+    visited, so the order is the policy's (keyed) choice, not one an observer can read off
+    the connected-path.
+    """
+    remaining = list(stops)
+    while remaining:
+        if builder.region in remaining:
+            stop = builder.region
+        else:
+            stop = _enter(decomposition, graph, remaining[:ENTRY_STOPS], builder, policy,
+                          loop, ENTRY)
+            if stop is None:
+                continue
+        remaining.remove(stop)
+        if budget[stop] > 0:
+            rect = decomposition.subregions[stop].rect
+            builder.add(policy.perimeter(rect, builder.last), PERIMETER, stop, loop)
+            builder.add(policy.cover(rect, builder.last, int(budget[stop])), COVERAGE, stop,
+                        loop)
+        if policy.done():
+            return
+
+
+def _complete(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
+              builder: _PathBuilder, policy: CoveragePolicy) -> None:
+    """The completion phase: waypoint by waypoint until no stop has gaps left (or the
+    policy's goal is met), each one the policy's choice among the current sub-region, if
+    it has gaps, and the next stops of the order (``ENTRY_STOPS`` in all): which gap is
+    filled next depends on the keyed candidates too, not only where in it."""
+    remaining = list(stops)
+    while remaining and not policy.done():
+        here = builder.region
+        head = [here] if here in remaining else []
+        head += [r for r in remaining[:ENTRY_STOPS + 1] if r != here][:ENTRY_STOPS - len(head)]
+        filled = [r for r in head if not policy.has_gaps(decomposition.subregions[r].rect)]
+        if filled:  # covered by legs flown since: nothing left to aim at there
+            remaining = [r for r in remaining if r not in filled]
+            continue
+        _enter(decomposition, graph, head, builder, policy, -1, COMPLETION)
+
+
+def _enter(decomposition: Decomposition, graph: csr_matrix, offered: list[int],
+           builder: _PathBuilder, policy: CoveragePolicy, loop: int, kind: int
+           ) -> int | None:
+    """Offer the next waypoint in one of ``offered`` to the policy (``kind`` ENTRY, or
+    COMPLETION for the completion phase); return where it landed. Where the policy finds
+    no straight leg, fly one paper transition towards ``offered[0]`` instead and return
+    None: the offer is made again from the sub-region reached."""
+    rects = [decomposition.subregions[r].rect for r in offered]
+    which, entry = policy.enter(rects, builder.last, kind == COMPLETION)
+    if not len(entry):
+        chain = _hop_path(graph, builder.region, offered[0])
+        builder.transit(plan_transition(decomposition, chain[0], chain[1]), loop)
+        return None
+    builder.add(entry, kind, offered[which], loop)
+    return offered[which]
 
 
 class _PathBuilder:

@@ -35,10 +35,14 @@ safety zones and transitions of at most two steps:
   With a coverage goal (``until_coverage``) the loops instead finish one pass: later loops
   visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable cells
   uncovered, and the bar drops by ``BAR_DECAY`` per loop.
-* The first visit of a sub-region in a pass flies one lap of its rectangle, half a swath
-  inside the sides that border blocked cells and on the sides shared with free
-  neighbours: the lap sweeps the edge strips (which straight legs between interior points
-  touch only at their ends) once, the chaotic legs do the rest.
+* The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across
+  flies one lap of its rectangle, half a swath inside the sides that border blocked cells
+  and on the sides shared with free neighbours: the lap sweeps the edge strips (which
+  straight legs between interior points touch only at their ends) once, the chaotic legs
+  do the rest. A smaller sub-region gets no lap (its corners would be most of its
+  waypoints, and an observer who sees a lap start knows them); instead
+  ``EDGE_CANDIDATES`` of every draw lie on that lap rectangle's border, one of them on the
+  side the drone is on, so that the choice rule can sweep an edge strip when that pays.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
   keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
   ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
@@ -54,16 +58,25 @@ safety zones and transitions of at most two steps:
 * Every waypoint is a Standard-map iterate (K = 8, largest Lyapunov exponent > 0) of its
   orbit, through a fixed smooth warp; every point of every sub-region can be drawn, since
   the map is onto the torus.
-* Transitions use the same keyed candidates (the best of ``TRANSITION_DRAWS`` draws, no
-  steering: a hop inside a small zone hides little and its length recurs at every change
-  of sub-region), mapped onto the safety zone and then onto the landing part of the
+* Entries. The move to the next sub-region is, where it can be, one straight leg to a
+  keyed candidate of one of the next ``coverage.ENTRY_STOPS`` stops of the walk, the stop
+  drawn with the key among those a candidate's leg reaches inside the grid's exact free
+  region (the set the safety gate measures), the candidate chosen by the rule: no walk
+  through the slivers between, whose hops an observer could foresee, and no order it can
+  read off the connected-path. Where no candidate's leg is free, the move takes one paper
+  transition towards the first of those stops and tries again from there. The
+  completion phase moves the same way, waypoint by waypoint, among the sub-regions it
+  has left to fill, the gap chosen by the rule (the stop is not drawn there: keyed
+  stops made the completion wander).
+  Transitions use the same keyed candidates (``TRANSITION_DRAWS`` draws, steered like the
+  rest) mapped anywhere onto the safety zone and then onto the landing part of the
   target: any point of those rectangles is safe (see :mod:`chaosmission.transitions`), so
   the safety argument is unchanged.
 * ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
-  completion phase then flies, sub-region by sub-region, to uncovered cell centres: each
-  waypoint is chosen, by the same rule, among the uncovered centres nearest to a few
-  draws of the keyed candidates, so every leg covers at least one more cell (100 % in
-  finite length) and the order stays secret.
+  completion phase then flies to uncovered cell centres: each waypoint is an entry (see
+  above) whose candidates snap to the uncovered centres nearest to the keyed draws, so
+  every leg covers at least one more cell (100 % in finite length) and both the gap
+  filled next and the cell in it stay secret.
 """
 
 from __future__ import annotations
@@ -73,11 +86,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
-from chaosmission.decomposition import Decomposition, Rect, SubRegion
+from chaosmission.decomposition import Decomposition, Rect
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
+from chaosmission.routing import INSET_M
 from chaosmission.swath import capsule_cells, capsule_runs
 
 DEFAULT_CANDIDATES = 4
@@ -91,20 +106,35 @@ LEAVE_BELOW = 0.25
 PATIENCE = 3
 BAR_DECAY = 0.7
 MAX_GUIDED_LOOPS = 20
-# The completion phase picks among this many draws of the keyed candidates: it has few
-# cells left to aim at, and more choice shortens its legs.
-COMPLETION_DRAWS = 2
+# The completion phase picks among this many draws of the keyed candidates: more choice
+# shortens its legs, but with few cells left to aim at it also makes them easy to guess
+# (bench/predictability.py: 0.79 -> 0.90 on the square's completion going from 2 to 1).
+COMPLETION_DRAWS = 1
 # Candidates within this share of the best new cells per metre are all acceptable; the one
 # flown is the acceptable candidate farthest from the observer's likely guess.
 ACCEPT_SHARE = 0.8
-# A transition step takes the best of this many draws instead: it is a short hop inside a
-# small safety zone, where steering away from a guess hides little and costs length at every
-# change of sub-region.
+# A transition step picks among this many draws, anywhere in its safety zone or landing set
+# (but for a few centimetres, see routing.INSET_M): a zone is small, and more choice keeps
+# the hop short.
 TRANSITION_DRAWS = 2
+# An entry into the next sub-region picks among this many draws of the keyed candidates,
+# those whose straight leg from the current point stays in the free region.
+ENTRY_DRAWS = 1
 # Candidate sets drawn to estimate that guess, and the rounds of drawing allowed when too
 # few sets pass the bar.
 GUESS_SETS = 16
 GUESS_ROUNDS = 8
+# A sub-region is lapped only when both its sides span at least this many swaths: there a
+# lap is a small share of its waypoints and pays for itself in coverage per metre; in a
+# smaller one the lap's corners would be most of its waypoints, and they are predictable.
+LAP_MIN_SWATHS = 6.0
+# Of each draw of the candidates in a sub-region that is not lapped, this many lie on the
+# border of its lap rectangle (the first on the side the last waypoint lies on, if any): a
+# leg along that border sweeps the edge strip a lap would have swept, when that pays most.
+EDGE_CANDIDATES = 1
+# An entry's candidates keep this many swaths from the target's sides (a quarter: room to
+# vary in a small sub-region, which half a swath would collapse to its centre).
+ENTRY_INSET_SWATHS = 0.25
 # Columns per tile of the coverage raster's running counts (see CoverageRaster).
 COUNT_TILE = 128
 Point = tuple[float, float]
@@ -115,15 +145,23 @@ class Draw:
     """What a set of candidates is drawn for: the rectangle and its inset, how many
     draws of every orbit are pooled, whether each candidate snaps to the nearest uncovered
     cell centre (completion), the least new cells per metre the best candidate must add
-    for the set to be flown (0: any), and whether the choice steers away from the
-    observer's guess (else it is greedy)."""
+    for the set to be flown (0: any), whether only candidates whose straight leg
+    lies in the free region may be flown (an entry into another sub-region), whether
+    some candidates lie on the lap border (see ``EDGE_CANDIDATES``), and the rectangles of
+    an entry: the pooled blocks of one point per orbit go to them in turn (else all go to
+    ``rect``); ``keyed``: the candidate flown is the rule's choice among those of one of
+    them, drawn uniformly with the key among those with a leg that may be flown (else
+    among all)."""
 
     rect: Rect
     margin: float
     pooled: int = 1
     snap: bool = False
     bar: float = 0.0
-    steer: bool = True
+    free_legs: bool = False
+    edges: bool = False
+    targets: tuple[Rect, ...] = ()
+    keyed: bool = False
 
 
 def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
@@ -190,6 +228,10 @@ class KeyedOrbits:
     def coin(self) -> bool:
         """A secret fair coin from the PRF."""
         return self._fresh()[0] < math.pi
+
+    def uniform(self) -> float:
+        """A secret uniform number in [0, 1) from the PRF."""
+        return self._fresh()[0] / TWO_PI
 
     def rekey(self, index: int) -> None:
         """Replace a revealed orbit's state by a fresh PRF output."""
@@ -299,9 +341,14 @@ class GuidedPolicy:
                  k: float = DEFAULT_K, perimeter: bool = True,
                  until_coverage: float | None = None, warp: bool = True,
                  accept_share: float = ACCEPT_SHARE,
-                 flight_model: FlightModel | None = None) -> None:
+                 flight_model: FlightModel | None = None,
+                 lap_min_swaths: float = LAP_MIN_SWATHS,
+                 edge_candidates: int = EDGE_CANDIDATES) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
+        if not 0 <= edge_candidates <= candidates:
+            raise ValueError(f"edge_candidates must be in [0, {candidates}], got "
+                             f"{edge_candidates}")
         if not 0.0 < accept_share <= 1.0:
             raise ValueError(f"accept_share must be in (0, 1], got {accept_share}")
         self.margin = swath_m / 2.0
@@ -316,10 +363,14 @@ class GuidedPolicy:
         self.accept_share = accept_share
         self._loops = 0
         self.lap = perimeter
+        self.lap_min_side = lap_min_swaths * swath_m
+        self.edge_candidates = edge_candidates
         self.warp = warp
         self.until = until_coverage
         self.last: Point = (math.nan, math.nan)
         self.previous: Point | None = None
+        self._free_region = grid.free_region
+        shapely.prepare(self._free_region)
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._lapped: set[Rect] = set()
 
@@ -342,11 +393,58 @@ class GuidedPolicy:
         rectangle shrunk by the draw's margin (a collapsed side has scale 0, so the
         candidates lie on its centre line) and, in the completion, the snap to the nearest
         uncovered cell centre."""
+        raw = states
         if self.warp:
             states = np.pi * (1.0 - np.cos(states / 2.0))
-        affine = AffineMap.onto(interior(draw.rect, draw.margin))
-        points = np.column_stack(affine.from_domain(states[:, 0], states[:, 1]))
-        return self._snap(draw.rect, points) if draw.snap else points
+        rects = draw.targets or (draw.rect,)
+        block = self._blocks(draw, len(states))
+        points = np.empty((len(states), 2))
+        for k, rect in enumerate(rects):
+            mine = block == k
+            affine = AffineMap.onto(interior(rect, draw.margin))
+            points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
+            if draw.snap:
+                points[mine] = self._snap(rect, points[mine])
+        if draw.edges and self.edge_candidates and not self._lapped_rect(draw.rect):
+            position = np.arange(len(points)) % len(self.orbits.states)
+            on_edge = position < self.edge_candidates
+            points[on_edge] = self._on_border(draw.rect, raw[on_edge, 0], states[on_edge, 0],
+                                              position[on_edge] == 0)
+        return points
+
+    def _blocks(self, draw: Draw, n: int) -> np.ndarray:
+        """The index in ``draw.targets`` (0 without targets) of each of ``n`` candidates:
+        the pooled blocks of one point per orbit go to the targets in turn."""
+        return (np.arange(n) // len(self.orbits.states)) % max(len(draw.targets), 1)
+
+    def _on_border(self, rect: Rect, x: np.ndarray, warped: np.ndarray, first: np.ndarray
+                   ) -> np.ndarray:
+        """Torus coordinates as points of the border of ``rect``'s lap rectangle, where a
+        lap would run (see ``_lap_rect``): the ``first`` edge candidate of each draw on the
+        side the last waypoint lies on, if it lies on one (``warped``, so that it crowds
+        towards the ends of that side like the interior candidates towards the edges: a
+        leg along the whole side is among the candidates), the others anywhere around it
+        (``x`` / 2 pi of the way round, counter-clockwise from (u0, v0))."""
+        t = self._lap_rect(rect)
+        w, h = t.width, t.height
+        s = x / TWO_PI * 2 * (w + h)
+        side = self._border_side(t)
+        if side is not None:
+            start = (0.0, w, w + h, 2 * w + h)[side]
+            s = np.where(first, start + warped / TWO_PI * (w if side % 2 == 0 else h), s)
+        u = np.select([s < w, s < w + h, s < 2 * w + h], [t.u0 + s, t.u1, t.u1 - (s - w - h)],
+                      t.u0)
+        v = np.select([s < w, s < w + h, s < 2 * w + h], [t.v0, t.v0 + (s - w), t.v1],
+                      t.v1 - (s - 2 * w - h))
+        return np.column_stack([u, v])
+
+    def _border_side(self, t: Rect) -> int | None:
+        """The side of ``t`` (0 bottom, 1 right, 2 top, 3 left) the last waypoint lies on."""
+        u, v = self.last
+        if not t.contains(u, v):
+            return None
+        near = np.abs([v - t.v0, u - t.u1, v - t.v1, u - t.u0]) < 1e-6
+        return int(np.argmax(near)) if near.any() else None
 
     def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
         """The uncovered cell centre of ``rect`` nearest to each point."""
@@ -364,7 +462,20 @@ class GuidedPolicy:
         their new cells per metre."""
         states = np.vstack([self.orbits.advance() for _ in range(draw.pooled)])
         points = self.place(states, draw)
-        return points, *self.rates(self.last, points)
+        return points, *self.scored(draw, self.last, points)
+
+    def scored(self, draw: Draw, start: Point, points: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """``rates`` of the legs from ``start``, with the score of a leg the draw may not
+        fly (see ``Draw.free_legs``) set to -1, below every leg it may."""
+        score, per_metre = self.rates(start, points)
+        if draw.free_legs:
+            free = self._free_legs(start, points)
+            if draw.targets:  # a leg inside one rectangle is free: rectangles are convex
+                inside = np.array([t.contains(*start) for t in draw.targets])
+                free |= inside[self._blocks(draw, len(points))]
+            score, per_metre = np.where(free, score, -1.0), np.where(free, per_metre, -1.0)
+        return score, per_metre
 
     def rates(self, start: Point, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The score of each leg from ``start`` and its new cells per metre.
@@ -386,18 +497,19 @@ class GuidedPolicy:
                 away_from: np.ndarray | None = None) -> np.ndarray:
         """Where the choice rule goes from ``start`` with candidate sets drawn from
         ``rng`` instead of the key (uniform on the torus, as the keyed states are to
-        anyone without the key): the greedy choice if ``away_from`` is None or the draw
-        does not steer, else the acceptable candidate farthest from ``away_from``. Sets
+        anyone without the key): the greedy choice if ``away_from`` is None, else the
+        acceptable candidate farthest from ``away_from``. Sets
         whose best fails the draw's bar are not flown, so they are dropped. This is what
         an observer can simulate."""
-        away_from = away_from if draw.steer else None
         k = len(self.orbits.states) * draw.pooled
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
             points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw)
-            score, per_metre = (r.reshape(sets, k) for r in self.rates(start, points))
+            score, per_metre = (r.reshape(sets, k) for r in self.scored(draw, start, points))
+            if draw.keyed:
+                score = self._one_target(draw, score, rng.uniform(size=sets))
             points = points.reshape(sets, k, 2)
-            flown = per_metre.max(axis=1) >= draw.bar
+            flown = (per_metre.max(axis=1) >= draw.bar) & (score.max(axis=1) >= 0.0)
             index = pick(points[flown], score[flown], away_from, self.accept_share)
             chosen.append(points[flown][np.arange(len(index)), index])
             if sum(map(len, chosen)) >= sets:
@@ -414,12 +526,23 @@ class GuidedPolicy:
                               away_from)
         return geometric_median(chosen) if len(chosen) else np.array(draw.rect.centre)
 
+    def _one_target(self, draw: Draw, score: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``score`` (sets, k) with the candidates of all targets but one per set set to
+        -1: the one is uniform (by ``u`` in [0, 1) per set) among the targets with a
+        candidate that may be flown."""
+        block = self._blocks(draw, score.shape[1])
+        one_hot = block[None, :] == np.arange(len(draw.targets))[:, None]  # (targets, k)
+        open_ = (np.where(one_hot[None], score[:, None, :], -1.0).max(axis=2) >= 0.0)
+        rank = np.floor(u * np.maximum(open_.sum(axis=1), 1)).astype(int)
+        target = np.argmax(np.cumsum(open_, axis=1) > rank[:, None], axis=1)
+        return np.where(block[None, :] == target[:, None], score, -1.0)
+
     def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray) -> Point:
         """Fly the candidate the choice rule picks and re-key the orbit it came from
         (draws are pooled in blocks of one point per orbit, so that is its index modulo
         the number of orbits)."""
         guess = None
-        if draw.steer and acceptable(score, self.accept_share).sum() > 1:
+        if acceptable(score, self.accept_share).sum() > 1:
             guess = self.guess(draw, self.last, self._guess_rng)
         best = int(pick(points[None], score[None], guess, self.accept_share)[0])
         self.orbits.rekey(best % len(self.orbits.states))
@@ -435,13 +558,23 @@ class GuidedPolicy:
                  free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
         return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
 
+    def _lap_rect(self, rect: Rect) -> Rect:
+        """Where a lap of ``rect`` runs (see ``_lap_offsets``), at least ``INSET_M`` inside
+        every side: a side shared with a free neighbour may also run along the fence in
+        part, and a leg along it must stay inside once mission items round it."""
+        return interior(rect, tuple(max(o, INSET_M) for o in self._lap_offsets(rect)))
+
+    def _lapped_rect(self, rect: Rect) -> bool:
+        """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS``)."""
+        return self.lap and min(rect.width, rect.height) >= self.lap_min_side
+
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
         """One lap of the rectangle (see ``_lap_offsets``) from its corner nearest ``point``,
         on its first visit in the pass."""
-        if not self.lap or rect in self._lapped:
+        if not self._lapped_rect(rect) or rect in self._lapped:
             return np.empty((0, 2))
         self._lapped.add(rect)
-        t = interior(rect, self._lap_offsets(rect))
+        t = self._lap_rect(rect)
         corners = np.array([(t.u0, t.v0), (t.u1, t.v0), (t.u1, t.v1), (t.u0, t.v1)])
         corners = np.unique(corners, axis=0) if (t.width == 0 or t.height == 0) else corners
         nearest = int(np.argmin(np.hypot(*(corners - np.asarray(point)).T)))
@@ -464,7 +597,7 @@ class GuidedPolicy:
         misses = 0
         while (len(points) < n and misses < PATIENCE and not self.done()
                and not self._finished(rect)):
-            draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate)
+            draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate, edges=True)
             candidates, score, per_metre = self._draw(draw)
             if per_metre.max() < draw.bar:
                 misses += 1
@@ -506,10 +639,43 @@ class GuidedPolicy:
         return self._reach_cache[rect]
 
     def step(self, rect: Rect, point: Point) -> Point:
-        """One transition step: the best of ``TRANSITION_DRAWS`` draws of the keyed
-        candidates in ``rect``."""
-        draw = Draw(rect, self.margin, pooled=TRANSITION_DRAWS, steer=False)
+        """One transition step: the rule's choice (steered) among ``TRANSITION_DRAWS``
+        draws of the keyed candidates anywhere in ``rect`` but ``INSET_M`` from its
+        sides."""
+        draw = Draw(rect, INSET_M, pooled=TRANSITION_DRAWS)
         return self._take(draw, *self._draw(draw)[:2])
+
+    def enter(self, rects: list[Rect], point: Point, completing: bool
+              ) -> tuple[int, np.ndarray]:
+        """The next waypoint, in one of ``rects`` (the next stops of the walk), flown
+        straight from ``point``. ``ENTRY_DRAWS`` draws of the keyed candidates go to each;
+        only candidates whose leg lies in the grid's exact free region (the set the safety
+        gate measures) may be flown. Moving on, one of the stops they reach is drawn
+        uniformly with the key and the rule chooses among its candidates: which stop comes
+        next is as secret as where in it. ``completing``, the candidates snap to uncovered
+        cells and the rule chooses among all of them: a keyed stop there made the
+        completion wander (99 % coverage on missions/farm at 3.4-3.7 A/w instead of 3.1,
+        bench/predictability.py). When no leg is free it returns no point."""
+        inset = 0.0 if completing else ENTRY_INSET_SWATHS * 2 * self.margin
+        draws = COMPLETION_DRAWS if completing else ENTRY_DRAWS
+        draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,
+                    free_legs=True, targets=tuple(rects), keyed=not completing)
+        points, score, _ = self._draw(draw)
+        if score.max() < 0.0:
+            return 0, np.empty((0, 2))
+        if draw.keyed:
+            score = self._one_target(draw, score[None], np.array([self.orbits.uniform()]))[0]
+        u, v = self._take(draw, points, score)
+        # The stop whose rectangle holds the point (candidates are inset or snapped to
+        # cell centres, so it lies inside one; the nearest, should it sit on a shared side).
+        which = int(np.argmin([math.hypot(max(r.u0 - u, 0.0, u - r.u1),
+                                          max(r.v0 - v, 0.0, v - r.v1)) for r in rects]))
+        return which, np.array([(u, v)])
+
+    def _free_legs(self, start: Point, ends: np.ndarray) -> np.ndarray:
+        """Whether each straight leg start -> ends[i] lies in the exact free region."""
+        legs = np.stack([np.broadcast_to(np.asarray(start, float), ends.shape), ends], axis=1)
+        return shapely.contains(self._free_region, shapely.linestrings(legs))
 
     def done(self) -> bool:
         """True once the coverage goal, if any, is reached."""
@@ -544,15 +710,6 @@ class GuidedPolicy:
         labels = decomposition.labels[self.raster.uncovered]
         return np.unique(labels[labels >= 0]).tolist()
 
-    def complete(self, region: SubRegion, point: Point) -> np.ndarray:
-        """Cover every uncovered free cell of ``region`` (or up to the goal). Each waypoint
-        is chosen by the rule above among the uncovered cell centres nearest to
-        ``COMPLETION_DRAWS`` draws of the keyed candidates: every leg covers at least one
-        more cell, so this ends, and the order still depends on the secret.
-        """
-        draw = Draw(region.rect, 0.0, pooled=COMPLETION_DRAWS, snap=True)
-        todo = self._cells(region.rect)
-        points: list[Point] = []
-        while todo.any() and not self.done():
-            points.append(self._take(draw, *self._draw(draw)[:2]))
-        return np.array(points).reshape(-1, 2)
+    def has_gaps(self, rect: Rect) -> bool:
+        """Whether ``rect`` still holds uncovered free cells."""
+        return bool(self._cells(rect).any())

@@ -21,6 +21,7 @@ import shapely
 from shapely.geometry import mapping
 
 from chaosmission.atomic import atomic_write_text, current_umask
+from chaosmission.coverage import ENTRY
 from chaosmission.decomposition import Rect
 from chaosmission.errors import ChaosmissionError
 from chaosmission.pipeline import Plan
@@ -90,6 +91,7 @@ def report(plan: Plan) -> dict:
                          for z in safety_zones(plan)],
         "waypoints": m.waypoints,
         "nt": m.nt,
+        "entries": int((plan.path.kind == ENTRY).sum()),
         "max_transition_steps": m.max_transition_steps,
         "transition_share": m.transition_share,
         "path_length_m": m.path_length_m,
@@ -107,6 +109,8 @@ def report(plan: Plan) -> dict:
         plan.seed.bit_length(),
         "until_coverage": s.until_coverage,
         "completion_length_m": m.completion_length_m,
+        "predictability": None if plan.predictability is None else
+        plan.predictability.as_dict(),
         "surveillance": {
             "speed_m_s": s.speed_m_s,
             "firmware": s.firmware,

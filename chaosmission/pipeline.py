@@ -24,8 +24,23 @@ from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid, rasterize, reachable
-from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, GuidedPolicy, key_from_seed
+from chaosmission.guided import (
+    ACCEPT_SHARE,
+    DEFAULT_CANDIDATES,
+    EDGE_CANDIDATES,
+    LAP_MIN_SWATHS,
+    GuidedPolicy,
+    key_from_seed,
+)
 from chaosmission.metrics import DEFAULT_SWATH_M, Metrics, measure
+from chaosmission.predictability import (
+    REPORT_SAMPLE,
+    ObservedGuided,
+    Predictability,
+    Record,
+    corridor_share,
+    pooled_score,
+)
 from chaosmission.projection import LocalField, project_field
 from chaosmission.safety import GateResult, check_path
 
@@ -43,6 +58,19 @@ DEFAULT_N1 = 420
 # With --until-coverage the loops run until the goal, or until every sub-region is
 # finished; the completion phase then fills what is left.
 MAX_LOOPS = 100_000
+# The guided settings each --stealth level stands for, along the trade-off between coverage
+# per metre and unpredictability that bench/predictability.py measures (README):
+# - low: a lap of every sub-region with room for one (the earlier default): the edge strips
+#   are swept once and cheaply, but on a field of many small sub-regions the laps' corners,
+#   which an observer can foresee, are a quarter of the waypoints;
+# - default: laps only where a sub-region is LAP_MIN_SWATHS swaths across, edge candidates
+#   elsewhere;
+# - high: no laps at all (about 10 % more path to 90 % on the square).
+STEALTH = {
+    "low": {"lap_min_swaths": 1.0, "edge_candidates": 0},
+    "default": {},
+    "high": {"perimeter": False},
+}
 
 
 @dataclass(frozen=True)
@@ -55,7 +83,12 @@ class PlanSettings:
     ``speed_m_s`` choose the flight model (:mod:`chaosmission.flight_model`) the guided
     choice and the flight-time figures use; ``choose_by`` "seconds" (default) scores the
     guided candidates by new coverage per modelled second, "metres" per metre of path (the
-    earlier rule, kept for comparison in bench/coverage.py). ``tracking_allowance_m`` is
+    earlier rule, kept for comparison in bench/coverage.py). ``score_predictability``: let
+    the observer of :mod:`chaosmission.predictability` watch a sample of the waypoints
+    while the guided method plans them, for the report. ``perimeter``,
+    ``lap_min_swaths`` and ``edge_candidates``: which sub-regions the guided method laps and
+    how many of its candidates lie on the edges of the others (:data:`STEALTH` names three
+    settings of them). ``tracking_allowance_m`` is
     added to both margins while planning, for the vehicle's own excursion from the planned
     line (corner cutting and overshoot); the CLI sets it per firmware
     (``tracking_allowance``), the library leaves it at 0, so that a path is planned on the
@@ -66,6 +99,8 @@ class PlanSettings:
     candidates: int = DEFAULT_CANDIDATES
     accept_share: float = ACCEPT_SHARE
     perimeter: bool = True
+    lap_min_swaths: float = LAP_MIN_SWATHS
+    edge_candidates: int = EDGE_CANDIDATES
     until_coverage: float | None = None
     complete: bool | None = None
     k: float = DEFAULT_K
@@ -84,6 +119,7 @@ class PlanSettings:
     firmware: str = "px4"
     tracking_allowance_m: float = 0.0
     choose_by: str = "seconds"
+    score_predictability: bool = True
 
     @property
     def fence_clearance_m(self) -> float:
@@ -134,6 +170,9 @@ class Plan:
     #: Free area in pockets the margins cut off from the rest, left out (grid.reachable).
     unreachable_m2: float = 0.0
     unreachable_pieces: int = 0
+    #: The plan's own score against the observer of :mod:`chaosmission.predictability`
+    #: (guided plans, unless ``settings.score_predictability`` is off).
+    predictability: Predictability | None = None
 
     def check(self, points_xy: np.ndarray, describe=None) -> GateResult:
         """The safety gate for any polyline of this plan (local metres): see :func:`gate`."""
@@ -190,7 +229,9 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
     rng = np.random.default_rng(seed)
     start = _start_point(parts, local, settings, rng)
-    policy = _policy(settings, grid, seed)
+    record = Record(parts, sample=REPORT_SAMPLE) if (
+        settings.method == "guided" and settings.score_predictability) else None
+    policy = _policy(settings, grid, seed, record)
     until = settings.until_coverage
     path = _timed(timings, "cover", lambda: cover(
         parts, start, settings.n1, settings.loops if until is None else MAX_LOOPS,
@@ -204,11 +245,16 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
                                                          settings.flight_model))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
+    score = None if record is None else replace(pooled_score(
+        [record], [settings.flight_model.leg_times(path.uv)]),
+        corridor_share=corridor_share(parts, settings.swath_m))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
-                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces)
+                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces, score)
 
 
-def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
+def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None
+            ) -> CoveragePolicy:
+    """The settings' policy; with a ``record``, watched by the observer while it plans."""
     if settings.method == "paper":
         if settings.until_coverage is not None or settings.complete:
             raise PlanningError("--until-coverage and --complete need the guided method; the "
@@ -218,16 +264,21 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int) -> CoveragePolicy:
         raise PlanningError(f"method must be 'guided' or 'paper', got {settings.method!r}")
     if settings.choose_by not in ("seconds", "metres"):
         raise PlanningError(f"choose_by must be 'seconds' or 'metres', got {settings.choose_by!r}")
-    return GuidedPolicy(grid, settings.swath_m, key_from_seed(seed), settings.candidates,
-                        settings.k, settings.perimeter, settings.until_coverage,
-                        accept_share=settings.accept_share,
-                        flight_model=settings.flight_model if settings.choose_by == "seconds"
-                        else None)
+    arguments = (grid, settings.swath_m, key_from_seed(seed), settings.candidates, settings.k,
+                 settings.perimeter, settings.until_coverage)
+    options = {"accept_share": settings.accept_share,
+               "lap_min_swaths": settings.lap_min_swaths,
+               "edge_candidates": settings.edge_candidates,
+               "flight_model": settings.flight_model if settings.choose_by == "seconds"
+               else None}
+    if record is None:
+        return GuidedPolicy(*arguments, **options)
+    return ObservedGuided(record, *arguments, **options)
 
 
 def _targets(settings: PlanSettings, parts: Decomposition) -> list[int] | None:
     """The guided method spends its iterations on sub-regions with room for a pattern
-    (both sides at least a swath); the slivers between them are swept by the laps and,
+    (both sides at least a swath); the slivers between them are swept by the legs near them and,
     when asked for, the completion phase. The paper's method covers every sub-region."""
     if settings.method == "paper":
         return None

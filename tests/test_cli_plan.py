@@ -11,7 +11,8 @@ from tests.conftest import MISSIONS
 
 REPORT_KEYS = {"seed", "k", "n1", "loops", "subregions", "safety_zones", "waypoints", "nt",
                "max_transition_steps", "path_length_m", "free_area_m2", "swath_m",
-               "coverage_fraction", "lawnmower_ratio", "evenness_cv", "violations", "timings_s"}
+               "coverage_fraction", "lawnmower_ratio", "evenness_cv", "violations", "timings_s",
+               "entries", "predictability"}
 
 
 def test_plan_writes_path_geojson_and_report(tmp_path, capsys):

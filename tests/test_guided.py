@@ -5,17 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+import shapely.affinity
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from chaosmission.chaos import iterate
-from chaosmission.coverage import COMPLETION, COVERAGE, PERIMETER
+from chaosmission.coverage import COMPLETION, COVERAGE, ENTRY, PERIMETER
 from chaosmission.decomposition import Rect, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
     COMPLETION_DRAWS,
+    LAP_MIN_SWATHS,
     CoverageRaster,
     Draw,
     GuidedPolicy,
@@ -26,12 +28,17 @@ from chaosmission.guided import (
     pick,
 )
 from chaosmission.metrics import covered_cells, length_for_coverage, path_length
-from chaosmission.pipeline import PlanSettings, plan_field
+from chaosmission.pipeline import STEALTH, PlanSettings, plan_field
 from chaosmission.projection import LocalField
+from chaosmission.routing import INSET_M
 from tests.conftest import PAPER_FIELD, PAPER_FRAME
 
 SQUARE = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), None)
 OPEN = dict(fence_margin_m=0.0, nofly_margin_m=0.0, swath_m=5.0)
+# A field of many sub-regions: two slanted no-fly zones cut staircases into the free area.
+FIELD_WITH_ZONES = LocalField(PAPER_FRAME, shapely.box(0, 0, 300, 200), (
+    shapely.affinity.rotate(shapely.box(60, 60, 120, 90), 30),
+    shapely.affinity.rotate(shapely.box(180, 110, 240, 140), -20)), (20.0, 20.0))
 
 
 def test_keyed_orbits_are_reproducible_and_depend_on_the_key():
@@ -243,12 +250,11 @@ def test_the_flown_orbit_is_rekeyed_and_the_others_step_on():
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(9), 4)
     policy.begin((50.0, 50.0))
-    draw = Draw(Rect(0, 0, 100, 100), 2.5, pooled=2, steer=False)
+    draw = Draw(Rect(0, 0, 100, 100), 2.5, pooled=2)
     points, score, _per_metre = policy._draw(draw)
     stepped = policy.orbits.states.copy()
-    best = int(np.argmax(score))
-    assert best == 7  # from the second draw: its orbit is 7 % 4 = 3
-    policy._take(draw, points, score)
+    flown = policy._take(draw, points, score)
+    best = int(np.flatnonzero((points == np.asarray(flown)).all(axis=1))[0])
     changed = ~np.all(np.isclose(policy.orbits.states, stepped), axis=1)
     assert changed.tolist() == [i == best % 4 for i in range(4)]
 
@@ -261,50 +267,56 @@ def test_the_planners_guess_draws_come_from_the_key():
     assert not np.allclose(a, c)
 
 
-def test_the_observer_model_steers_only_where_the_planner_does():
-    """Given a guess, the simulated choices move away from it; a draw that does not steer
-    (a transition step) simulates greedy choices whatever the guess."""
+def test_the_observer_model_steers_away_from_a_guess():
+    """Given a guess, the simulated choices move away from it; without one they are the
+    greedy choices."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(8), 4)
     policy.begin((50.0, 50.0))
-    rect = Rect(0, 0, 100, 100)
     guess = np.array([80.0, 80.0])
 
-    def spread(draw, with_guess):
-        chosen = policy.choices(draw, policy.last, np.random.default_rng(1), 400,
-                                guess if with_guess else None)
+    def spread(with_guess):
+        chosen = policy.choices(Draw(Rect(0, 0, 100, 100), 2.5), policy.last,
+                                np.random.default_rng(1), 400, guess if with_guess else None)
         return np.median(np.hypot(*(chosen - guess).T))
 
-    steering = Draw(rect, 2.5)
-    assert spread(steering, True) > spread(steering, False) + 5.0
-    greedy = Draw(rect, 2.5, steer=False)
-    assert spread(greedy, True) == spread(greedy, False)
+    assert spread(True) > spread(False) + 5.0
 
 
-def test_transition_steps_are_greedy(monkeypatch):
+def test_transition_steps_range_over_the_whole_zone():
+    """A safety zone narrower than a swath does not pin its steps to its centre line,
+    where an observer would find them: every point of it is safe."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(9), 4)
     policy.begin((50.0, 50.0))
-    monkeypatch.setattr(policy, "guess", lambda *args, **kwargs: pytest.fail("steered"))
-    drawn = []
-    original = policy._draw
-    monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
-    policy.step(Rect(0, 0, 20, 20), policy.last)
-    assert drawn[0].steer is False and drawn[0].pooled == 2
+    zone = Rect(40, 60, 60, 62)
+    steps = np.array([policy.step(zone, policy.last) for _ in range(40)])
+    assert zone.contains(*steps.T).all()
+    assert steps[:, 1].min() >= 60 + INSET_M and steps[:, 1].max() <= 62 - INSET_M
+    assert steps[:, 1].std() > 0.3
 
 
-def test_the_completion_snaps_pooled_draws_and_steers(monkeypatch):
+def test_the_completion_snaps_to_uncovered_cells_of_the_offered_subregions(monkeypatch):
+    """Each completion waypoint is an uncovered cell centre of one of the sub-regions
+    offered, chosen by the steered rule: it covers at least that cell, so the phase ends."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
     policy.begin((50.0, 50.0))
     drawn = []
     original = policy._draw
     monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
-    region = plan_field(SQUARE, PlanSettings(seed=1, n1=5, **OPEN)).decomposition.subregions[0]
-    policy.complete(region, policy.last)
-    assert policy.raster.fraction == 1.0
-    assert all(d.snap and d.steer and d.pooled == COMPLETION_DRAWS and d.margin == 0.0
-               for d in drawn)
+    halves = [Rect(0, 0, 50, 100), Rect(50, 0, 100, 100)]
+    landed = set()
+    while any(policy.has_gaps(r) for r in halves):
+        covered = policy.raster.covered_cells
+        which, point = policy.enter([r for r in halves if policy.has_gaps(r)], policy.last,
+                                    True)
+        u, v = point[0]
+        assert (u % 1.0, v % 1.0) == (0.5, 0.5) and policy.raster.covered_cells > covered
+        landed.add(which)
+    assert policy.raster.fraction == 1.0 and landed == {0, 1}
+    assert all(d.snap and d.pooled == COMPLETION_DRAWS * len(d.targets)
+               and d.margin == 0.0 for d in drawn)
 
 
 @settings(max_examples=25, deadline=None)
@@ -325,3 +337,73 @@ def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
         want = np.bincount(leg, weights=raster.uncovered[row, col], minlength=5)
         np.testing.assert_array_equal(raster.gains(start, ends), want)
         raster.fly(start, tuple(ends[0]))
+
+
+def test_entries_are_straight_legs_inside_the_free_region():
+    """On a field with no-fly zones most moves between sub-regions are one straight leg,
+    not a walk through slivers, and each lies in the exact free region (the set the safety
+    gate measures), as does the whole path."""
+    p = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=10.0))
+    entries = np.flatnonzero(p.path.kind == ENTRY)
+    assert len(entries) > len(p.path.transitions)
+    legs = shapely.linestrings(np.stack([p.path.uv[entries - 1], p.path.uv[entries]], axis=1))
+    assert shapely.contains(p.grid.free_region, legs).all()
+    regions = [p.decomposition.subregions[r].rect for r in p.path.region[entries]]
+    assert all(r.contains(*uv) for r, uv in zip(regions, p.path.uv[entries], strict=True))
+    assert p.gate.min_fence_clearance_m >= 5.0 and p.gate.min_nofly_clearance_m >= 10.0
+
+
+def test_only_subregions_many_swaths_across_are_lapped():
+    """A lap's corners are foreseeable, so only a sub-region where they are a small share
+    of the waypoints gets one; in the others some candidates lie on the lap's border."""
+    p = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=10.0))
+    lapped = {int(r) for r in p.path.region[p.path.kind == PERIMETER]}
+    sides = {r.id: min(r.rect.width, r.rect.height) for r in p.decomposition.subregions}
+    assert lapped and all(sides[r] >= LAP_MIN_SWATHS * 10.0 for r in lapped)
+    low = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=10.0,
+                                                    **STEALTH["low"]))
+    assert len({int(r) for r in low.path.region[low.path.kind == PERIMETER]}) > len(lapped)
+
+
+def test_edge_candidates_lie_on_the_lap_border_one_on_the_current_side():
+    """In every candidate set, the planner's own and those the observer simulates alike."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(12), 4, lap_min_swaths=100.0)
+    policy.begin((2.5, 40.0))  # on the left side of the lap rectangle (2.5 m inside)
+    draw = Draw(Rect(0, 0, 100, 100), 2.5, edges=True)
+    border = shapely.box(2.5, 2.5, 97.5, 97.5).boundary
+    sets = policy.place(np.random.default_rng(0).uniform(0, 2 * np.pi, (40, 2)), draw)
+    for first, *others in sets.reshape(10, 4, 2):
+        assert first[0] == pytest.approx(2.5) and 2.5 <= first[1] <= 97.5
+        assert all(border.distance(shapely.Point(*p)) > 1e-6 for p in others)
+
+
+def test_edge_candidates_keep_off_a_side_shared_with_a_neighbour():
+    """A lap runs on a side shared with a free neighbour (its own swath covers the
+    neighbour's edge strip), but an edge candidate keeps a few centimetres inside it: that
+    side may also run along the fence, and rounded mission items must not leave it."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(12), 4, lap_min_swaths=100.0)
+    policy.begin((50.0, 50.0))
+    rect = Rect(0, 0, 50, 100)  # its right side borders free cells
+    points = policy.place(np.random.default_rng(1).uniform(0, 2 * np.pi, (400, 2)),
+                          Draw(rect, 2.5, edges=True))
+    assert points[:, 0].max() <= 50.0 - INSET_M + 1e-9
+
+
+@settings(max_examples=50, deadline=None)
+@given(u=st.floats(0.0, 0.999999), open_targets=st.lists(st.booleans(), min_size=3,
+                                                         max_size=3).filter(any))
+def test_an_entry_flies_to_one_open_target_drawn_uniformly(u, open_targets):
+    """Which of the offered stops comes next is drawn (with the key) among those that a
+    candidate's free leg reaches, each equally likely: the rule then chooses within it."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(13), 4)
+    targets = (Rect(0, 0, 10, 10), Rect(10, 0, 20, 10), Rect(20, 0, 30, 10))
+    draw = Draw(targets[0], 0.0, pooled=3, targets=targets)
+    score = np.concatenate([np.full(4, 1.0 if is_open else -1.0) for is_open in open_targets])
+    kept = policy._one_target(draw, score[None], np.array([u]))[0]
+    block = np.arange(12) // 4
+    chosen = set(block[kept >= 0].tolist())
+    opened = [k for k, is_open in enumerate(open_targets) if is_open]
+    assert chosen == {opened[int(u * len(opened))]}

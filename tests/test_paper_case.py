@@ -122,13 +122,11 @@ def test_the_paper_case_file_gives_the_same_decomposition():
 
 
 @pytest.mark.parametrize("order", ["cw", "ccw", "random"])
-def test_an_open_walk_ends_at_its_last_target_and_a_closed_one_heads_back(paper_field, order):
+def test_the_closed_walk_heads_back_to_its_start(paper_field, order):
     parts = plan(paper_field, (50, 85), n1=8).decomposition
     top, bottom = parts.region_of(50, 85), parts.region_of(50, 15)
     rng = np.random.default_rng(0)
     sides = {parts.region_of(15, 50), parts.region_of(85, 50)}
-    walk = connected_path(parts, top, order, rng, [bottom], closed=False)
-    assert walk[0] == top and walk[1] in sides and walk[2:] == [bottom]
     closed = connected_path(parts, top, order, rng, [bottom])
     assert closed[0] == top and closed[2] == bottom and {closed[1], closed[3]} <= sides
     assert len(closed) == 4

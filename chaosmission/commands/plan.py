@@ -9,7 +9,7 @@ from pathlib import Path
 from chaosmission.coverage import ORDERS
 from chaosmission.errors import ChaosmissionError
 from chaosmission.exports import add_mission_options, export_writers, load_fitted_field
-from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES
+from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.metrics import DEFAULT_SWATH_M
 from chaosmission.outputs import check_output_folder, write_core, write_plan_folder
 from chaosmission.pipeline import (
@@ -17,6 +17,7 @@ from chaosmission.pipeline import (
     DEFAULT_N1,
     DEFAULT_NOFLY_MARGIN_M,
     DEFAULT_RESOLUTION_M,
+    STEALTH,
     Plan,
     PlanSettings,
     plan_field,
@@ -90,9 +91,19 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--complete", action="store_true",
                    help="guided: finish with a completion phase that covers every free cell "
                         "(in the last pass, with --loops)")
+    g.add_argument("--stealth", choices=list(STEALTH), default="default",
+                   help="guided: low laps every sub-region with room for it (least path for "
+                        "coverage, but the laps' corners can be foreseen); default laps only "
+                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across; high flies no laps "
+                        "(about 10 %% more path to 90 %% coverage; README, bench/"
+                        "predictability.py)")
+    g.add_argument("--no-predictability", action="store_true",
+                   help="guided: skip the plan's own unpredictability score in report.json "
+                        "(an observer who knows the method guesses a sample of the waypoints "
+                        "while they are planned, which costs planning time)")
     g.add_argument("--no-perimeter", action="store_true",
-                   help="guided: no lap of each sub-region's edges on its first visit in a "
-                        "pass")
+                   help="guided: no lap of any sub-region's edges, edge candidates in every "
+                        "sub-region instead (as --stealth high does)")
 
 
 FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
@@ -145,7 +156,8 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         method=getattr(args, "method", "guided"),
         candidates=getattr(args, "candidates", DEFAULT_CANDIDATES),
         accept_share=share,
-        perimeter=not getattr(args, "no_perimeter", False),
+        **_stealth(args),
+        score_predictability=not getattr(args, "no_predictability", False),
         until_coverage=until,
         complete=True if getattr(args, "complete", False) else None,
         k=args.k, n1=args.n1, loops=args.loops, order=args.order,
@@ -154,6 +166,14 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         decomposition=args.decomposition, seed=args.seed,
         speed_m_s=speed, firmware=firmware, tracking_allowance_m=allowance,
     )
+
+
+def _stealth(args: argparse.Namespace) -> dict:
+    """The lap and edge-candidate settings of ``--stealth``, ``--no-perimeter`` on top."""
+    preset = {"perimeter": True, **STEALTH[getattr(args, "stealth", "default")]}
+    if getattr(args, "no_perimeter", False):
+        preset["perimeter"] = False
+    return preset
 
 
 def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:

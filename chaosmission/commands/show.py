@@ -75,6 +75,7 @@ def folder_summary(folder: Path) -> dict[str, Any]:
         "sorties": report.get("sorties", []),
         "method": report.get("method"),
         "surveillance": report.get("surveillance"),
+        "predictability": report.get("predictability"),
         "tracking_allowance_m": report.get("tracking_allowance_m"),
         "vehicle_parameters": report.get("vehicle_parameters") or [],
     }
@@ -94,6 +95,25 @@ def _read_report(folder: Path) -> dict[str, Any]:
     return content
 
 
+def predictability_text(score: dict[str, Any]) -> str:
+    """The predictability block of a report in one line (see chaosmission.predictability);
+    a reading without a value (a phase, or a field, where the blind guess is exact) shows
+    as a dash."""
+    def reading(value: float | None) -> str:
+        return "-" if value is None else f"{value:.2f}"
+
+    phases = ", ".join(f"{name} {reading(entry['score'])} ({entry['waypoint_share']:.0%})"
+                       for name, entry in score["phases"].items()
+                       if entry["waypoint_share"])
+    corridors = score.get("corridor_area_share") or 0.0
+    note = (f"; {corridors:.0%} of the free area lies in corridors under two swaths wide, "
+            "which a path sweeps end to end with little room to hide") if corridors >= 0.25 else ""
+    return (f"unpredictability: {reading(score['all'])} of the blind guess's error over "
+            f"waypoints, {reading(score['timed'])} over flight time (1 = the observer learns "
+            f"nothing; {score['waypoints_guessed']} of {score['waypoints']} waypoints "
+            f"guessed); by phase: {phases}{note}")
+
+
 def folder_text(summary: dict[str, Any]) -> str:
     """The folder summary as a few lines and a table of sorties."""
     path, patrol = summary["path"], summary["patrol"]
@@ -103,6 +123,9 @@ def folder_text(summary: dict[str, Any]) -> str:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
                      f"{_percent(path['coverage_fraction'])} at a {path['swath_m']:g} m swath")
+    score = summary.get("predictability")
+    if score:
+        lines.append("  " + predictability_text(score))
     watch = summary.get("surveillance")
     if watch and watch.get("revisit_mean_min") is not None:
         curve = " ".join(f"{c:.0%}" for c in watch["coverage_curve"])
