@@ -53,10 +53,14 @@ from common import (  # noqa: E402
 
 from chaosmission.chaos import iterate  # noqa: E402
 from chaosmission.coverage import PaperPolicy, cover  # noqa: E402
-from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, key_from_seed  # noqa: E402
+from chaosmission.guided import (  # noqa: E402
+    ACCEPT_SHARE,
+    CORRIDOR_SWATHS,  # noqa: E402
+    DEFAULT_CANDIDATES,
+    key_from_seed,
+)
 from chaosmission.pipeline import STEALTH  # noqa: E402
 from chaosmission.predictability import (  # noqa: E402
-    CORRIDOR_SWATHS,
     NOISE_M,
     PHASES,
     ObservedGuided,
@@ -68,7 +72,7 @@ from chaosmission.predictability import (  # noqa: E402
 # missions/large plans about 7 000 waypoints, each guess costs 128 candidate sets: it runs
 # this many seeds, and its observer guesses an evenly spread sample of this many to twice
 # as many waypoints per seed (chaosmission.predictability.Record).
-LARGE_SEEDS = 4
+LARGE_SEEDS = 3
 LARGE_SAMPLE = 300
 
 

@@ -35,12 +35,13 @@ safety zones and transitions of at most two steps:
   With a coverage goal (``until_coverage``) the loops instead finish one pass: later loops
   visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable cells
   uncovered, and the bar drops by ``BAR_DECAY`` per loop.
-* The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across
-  flies one lap of its rectangle, half a swath inside the sides that border blocked cells
-  and on the sides shared with free neighbours: the lap sweeps the edge strips (which
-  straight legs between interior points touch only at their ends) once, the chaotic legs
-  do the rest. A smaller sub-region gets no lap (its corners would be most of its
-  waypoints, and an observer who sees a lap start knows them); instead
+* The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across (or
+  a corridor that long, see ``CORRIDOR_SWATHS``) flies one lap of its rectangle, half a
+  swath inside the sides that border blocked cells and on the sides shared with free
+  neighbours: the lap sweeps the edge strips (which straight legs between interior points
+  touch only at their ends) once, the chaotic legs do the rest. A smaller sub-region gets
+  no lap (its corners would be most of its waypoints, and an observer who sees a lap
+  start knows them); instead
   ``EDGE_CANDIDATES`` of every draw lie on that lap rectangle's border, one of them on the
   side the drone is on, so that the choice rule can sweep an edge strip when that pays.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
@@ -128,6 +129,13 @@ GUESS_ROUNDS = 8
 # lap is a small share of its waypoints and pays for itself in coverage per metre; in a
 # smaller one the lap's corners would be most of its waypoints, and they are predictable.
 LAP_MIN_SWATHS = 6.0
+# A sub-region narrower than this many swaths is a corridor: a path there sweeps it end to
+# end whatever it does, with no room to hide where along it the drone goes next, so a long
+# one (LAP_MIN_SWATHS long) is lapped too: its lap is that sweep, the cheapest one (chaotic
+# legs bouncing along the ring of corridors of missions/paper_case took its 99 % coverage
+# from 2.2 to 3.6 A/w). Small sub-regions keep edge candidates instead: lapping every one
+# under two swaths made laps a quarter of the waypoints of the random fields.
+CORRIDOR_SWATHS = 2.0
 # Of each draw of the candidates in a sub-region that is not lapped, this many lie on the
 # border of its lap rectangle (the first on the side the last waypoint lies on, if any): a
 # leg along that border sweeps the edge strip a lap would have swept, when that pays most.
@@ -364,6 +372,7 @@ class GuidedPolicy:
         self._loops = 0
         self.lap = perimeter
         self.lap_min_side = lap_min_swaths * swath_m
+        self.corridor_side = CORRIDOR_SWATHS * swath_m
         self.edge_candidates = edge_candidates
         self.warp = warp
         self.until = until_coverage
@@ -565,8 +574,10 @@ class GuidedPolicy:
         return interior(rect, tuple(max(o, INSET_M) for o in self._lap_offsets(rect)))
 
     def _lapped_rect(self, rect: Rect) -> bool:
-        """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS``)."""
-        return self.lap and min(rect.width, rect.height) >= self.lap_min_side
+        """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS`` and ``CORRIDOR_SWATHS``)."""
+        short, long = sorted((rect.width, rect.height))
+        corridor = short < self.corridor_side and long >= self.lap_min_side
+        return self.lap and (short >= self.lap_min_side or corridor)
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
         """One lap of the rectangle (see ``_lap_offsets``) from its corner nearest ``point``,

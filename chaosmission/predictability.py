@@ -32,16 +32,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from chaosmission.decomposition import Decomposition
-from chaosmission.guided import Draw, GuidedPolicy
+from chaosmission.guided import CORRIDOR_SWATHS, Draw, GuidedPolicy
 
 NOISE_M = 1.0
 SAMPLES = 64
 PHASES = ("coverage", "transition", "lap", "completion")
 # A plan's own score guesses between this many and twice as many waypoints.
 REPORT_SAMPLE = 32
-# A sub-region narrower than this many swaths is a corridor: a path there sweeps it end to
-# end, with little room to hide where along it the drone goes next.
-CORRIDOR_SWATHS = 2.0
 
 
 class Record:

@@ -407,3 +407,16 @@ def test_an_entry_flies_to_one_open_target_drawn_uniformly(u, open_targets):
     chosen = set(block[kept >= 0].tolist())
     opened = [k for k, is_open in enumerate(open_targets) if is_open]
     assert chosen == {opened[int(u * len(opened))]}
+
+
+def test_a_long_corridor_is_lapped_a_small_subregion_is_not():
+    """A corridor has nothing to hide in and its lap is its cheapest sweep; a small square
+    sub-region gets edge candidates, not a lap whose corners an observer knows."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(14), 4)
+    assert policy._lapped_rect(Rect(0, 0, 100, 8))  # 1.6 swaths wide, 20 long
+    assert not policy._lapped_rect(Rect(0, 0, 20, 8))  # a corridor, but short
+    assert not policy._lapped_rect(Rect(0, 0, 25, 25))  # 5 swaths: edge candidates
+    assert policy._lapped_rect(Rect(0, 0, 30, 30))
+    assert not GuidedPolicy(grid, 5.0, key_from_seed(14), 4, perimeter=False)._lapped_rect(
+        Rect(0, 0, 100, 8))
