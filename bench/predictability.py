@@ -25,7 +25,7 @@ transitions. The trade-off: more candidates or laps cover faster but are easier 
     python bench/predictability.py            # the square's trade-off curve, 12 seeds
     python bench/predictability.py --quick    # 3 seeds
     python bench/predictability.py --fields   # the issue's fields: square, paper_case,
-                                              # farm, large (4 seeds), random-0..2
+                                              # farm, large (3 seeds, sampled), random-0..2
 
 Writes bench/out/predictability.csv (bench/out/predictability_fields.csv with --fields).
 """
