@@ -93,7 +93,7 @@ from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
-from chaosmission.routing import INSET_M
+from chaosmission.routing import INSET_M, free_legs
 from chaosmission.swath import capsule_cells, capsule_runs
 
 DEFAULT_CANDIDATES = 4
@@ -153,20 +153,18 @@ class Draw:
     """What a set of candidates is drawn for: the rectangle and its inset, how many
     draws of every orbit are pooled, whether each candidate snaps to the nearest uncovered
     cell centre (completion), the least new cells per metre the best candidate must add
-    for the set to be flown (0: any), whether only candidates whose straight leg
-    lies in the free region may be flown (an entry into another sub-region), whether
-    some candidates lie on the lap border (see ``EDGE_CANDIDATES``), and the rectangles of
-    an entry: the pooled blocks of one point per orbit go to them in turn (else all go to
-    ``rect``); ``keyed``: the candidate flown is the rule's choice among those of one of
-    them, drawn uniformly with the key among those with a leg that may be flown (else
-    among all)."""
+    for the set to be flown (0: any), whether some candidates lie on the lap border (see
+    ``EDGE_CANDIDATES``), and the rectangles of an entry into another sub-region: the
+    pooled blocks of one point per orbit go to them in turn (else all go to ``rect``), and
+    only candidates whose straight leg lies in the free region may be flown; ``keyed``:
+    the candidate flown is the rule's choice among those of one of them, drawn uniformly
+    with the key among those with a leg that may be flown (else among all)."""
 
     rect: Rect
     margin: float
     pooled: int = 1
     snap: bool = False
     bar: float = 0.0
-    free_legs: bool = False
     edges: bool = False
     targets: tuple[Rect, ...] = ()
     keyed: bool = False
@@ -475,14 +473,16 @@ class GuidedPolicy:
 
     def scored(self, draw: Draw, start: Point, points: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-        """``rates`` of the legs from ``start``, with the score of a leg the draw may not
-        fly (see ``Draw.free_legs``) set to -1, below every leg it may."""
+        """``rates`` of the legs from ``start``, with the score of a leg an entry may not
+        fly (one that leaves the free region, see ``Draw.targets``) set to -1, below every
+        leg it may."""
         score, per_metre = self.rates(start, points)
-        if draw.free_legs:
-            free = self._free_legs(start, points)
-            if draw.targets:  # a leg inside one rectangle is free: rectangles are convex
-                inside = np.array([t.contains(*start) for t in draw.targets])
-                free |= inside[self._blocks(draw, len(points))]
+        if draw.targets:
+            starts = np.broadcast_to(np.asarray(start, float), points.shape)
+            free = free_legs(self._free_region, starts, points)
+            # A leg inside one rectangle is free: rectangles are convex.
+            inside = np.array([t.contains(*start) for t in draw.targets])
+            free |= inside[self._blocks(draw, len(points))]
             score, per_metre = np.where(free, score, -1.0), np.where(free, per_metre, -1.0)
         return score, per_metre
 
@@ -670,7 +670,7 @@ class GuidedPolicy:
         inset = 0.0 if completing else ENTRY_INSET_SWATHS * 2 * self.margin
         draws = COMPLETION_DRAWS if completing else ENTRY_DRAWS
         draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,
-                    free_legs=True, targets=tuple(rects), keyed=not completing)
+                    targets=tuple(rects), keyed=not completing)
         points, score, _ = self._draw(draw)
         if score.max() < 0.0:
             return 0, np.empty((0, 2))
@@ -682,11 +682,6 @@ class GuidedPolicy:
         which = int(np.argmin([math.hypot(max(r.u0 - u, 0.0, u - r.u1),
                                           max(r.v0 - v, 0.0, v - r.v1)) for r in rects]))
         return which, np.array([(u, v)])
-
-    def _free_legs(self, start: Point, ends: np.ndarray) -> np.ndarray:
-        """Whether each straight leg start -> ends[i] lies in the exact free region."""
-        legs = np.stack([np.broadcast_to(np.asarray(start, float), ends.shape), ends], axis=1)
-        return shapely.contains(self._free_region, shapely.linestrings(legs))
 
     def done(self) -> bool:
         """True once the coverage goal, if any, is reached."""

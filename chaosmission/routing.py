@@ -132,7 +132,7 @@ class Router:
         return kept
 
     def _free_segment(self, a: Point, b: Point) -> bool:
-        return bool(self._region.contains(shapely.LineString([a, b])))
+        return bool(free_legs(self._region, np.array([a], float), np.array([b], float))[0])
 
     def _region_of(self, point: Point) -> int:
         try:
@@ -151,6 +151,13 @@ class Router:
         towards[towards < 0] = -1
         towards[target] = target
         return towards
+
+
+def free_legs(region, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Whether each straight leg starts[i] -> ends[i] (n, 2) lies in ``region``, the grid's
+    exact free region (prepared once by its user, since it is asked many times): the set the
+    safety gate measures, so a leg that passes here passes there."""
+    return shapely.contains(region, shapely.linestrings(np.stack([starts, ends], axis=1)))
 
 
 def route(decomposition: Decomposition, start_uv: Point, end_uv: Point) -> list[Point]:
