@@ -18,7 +18,8 @@ def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Runs of cells within ``radius`` of legs p[k] -> q[k] (grid-frame metres).
 
-    Returns (leg, row, first column, end column) arrays, end exclusive, clipped to the grid.
+    Returns (leg, row, first column, end column) arrays, end exclusive, clipped to the grid;
+    legs in order, each leg's rows ascending.
     """
     p, q = np.atleast_2d(p).astype(float), np.atleast_2d(q).astype(float)
     r = grid.resolution_m
@@ -31,64 +32,62 @@ def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     leg = np.repeat(np.arange(len(p)), count)
     row = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + j0[leg]
     v = grid.origin_v + (row + 0.5) * r
-    u_lo, u_hi = _row_interval(p[leg], q[leg], v, radius)
-    meets = u_lo <= u_hi  # a row the capsule misses has an empty (inf, -inf) interval
-    u_lo, u_hi = np.where(meets, u_lo, 0.0), np.where(meets, u_hi, -1.0)
+    u_lo, u_hi = _row_ends(p, q, radius, count, v)
     first = np.ceil(np.clip((u_lo - grid.origin_u) / r - 0.5, -1, cols)).astype(np.int64)
     end = np.floor(np.clip((u_hi - grid.origin_u) / r - 0.5, -2, cols)).astype(np.int64) + 1
     first, end = np.clip(first, 0, cols), np.clip(end, 0, cols)
-    keep = meets & (end > first)
+    keep = end > first
     return leg[keep], row[keep], first[keep], end[keep]
 
 
-def _row_interval(p: np.ndarray, q: np.ndarray, v: np.ndarray, radius: float
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """The u-interval of points (u, v) within ``radius`` of segment pq, per row v.
+def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, count: np.ndarray, v: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The u-interval of the capsule of each leg p[k] -> q[k] on the rows at heights ``v``
+    (``count[k]`` rows per leg, in order), empty (inf, -inf) on a row the capsule misses.
 
-    The capsule is the union of the two end discs and the band around the segment;
-    each meets a horizontal line in an interval and the union of the three is one
-    interval (the capsule is convex).
+    On a row, the capsule's leftmost point is x(t) - sqrt(r^2 - (v - y(t))^2) minimised
+    over the leg's parameter t in [0, 1]. That function is convex, and its free minimum is
+    where the leg's direction is tangent to the circle round x(t): t = (v - py - s) / dy
+    with s = r dx sgn(dy) / L. So the clamped tangent parameter tells which one of the three
+    pieces of the capsule holds the end, and only that piece is evaluated per row: the disc
+    round p (t <= 0), the disc round q (t >= 1) or the band round the leg, where the value
+    is (dx (v - py) - r L sgn(dy)) / dy + px. A flat leg's extremes are at its left and
+    right ends, a point leg's at itself. The rightmost point is the same with s negated.
+    Each piece is computed as it was when all three were evaluated and united, so a cell
+    centre at exactly the radius falls the same way.
     """
-    lo = np.full(len(v), np.inf)
-    hi = np.full(len(v), -np.inf)
-    for end in (p, q):
-        dv = v - end[:, 1]
-        half = np.sqrt(np.maximum(radius**2 - dv**2, 0.0))
-        inside = np.abs(dv) <= radius
-        lo = np.where(inside, np.minimum(lo, end[:, 0] - half), lo)
-        hi = np.where(inside, np.maximum(hi, end[:, 0] + half), hi)
     d = q - p
     length = np.hypot(d[:, 0], d[:, 1])
-    moving = length > 0
-    # Band: points whose projection falls on the segment and whose distance is <= radius.
-    # On the line v, u ranges where |cross| <= radius * length and 0 <= dot <= length^2.
-    # A nearly vertical or horizontal leg overflows a quotient to +-inf: the right limit.
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        ux, uy = d[:, 0], d[:, 1]
-        dv = v - p[:, 1]
-        # |ux * dv - uy * (u - px)| <= radius * length  ->  u in [a, b] when uy != 0
-        c1 = (ux * dv - radius * length) / np.where(uy == 0, np.nan, uy)
-        c2 = (ux * dv + radius * length) / np.where(uy == 0, np.nan, uy)
-        # 0 <= ux (u - px) + uy dv <= length^2  ->  u in [e, f] when ux != 0
-        e1 = (-uy * dv) / np.where(ux == 0, np.nan, ux)
-        e2 = (length**2 - uy * dv) / np.where(ux == 0, np.nan, ux)
-        bounds = [np.minimum(c1, c2), np.maximum(c1, c2), np.minimum(e1, e2), np.maximum(e1, e2)]
-    a_lo, a_hi, b_lo, b_hi = (b + p[:, 0] for b in bounds)
-    # Horizontal legs (uy == 0): the band is |dv| <= radius; vertical legs (ux == 0): the
-    # projection condition is 0 <= uy dv <= length^2.
-    horizontal = uy == 0
-    a_lo = np.where(horizontal, np.where(np.abs(dv) <= radius, -np.inf, np.inf), a_lo)
-    a_hi = np.where(horizontal, np.where(np.abs(dv) <= radius, np.inf, -np.inf), a_hi)
-    vertical = ux == 0
-    on = (uy * dv >= 0) & (uy * dv <= length**2)
-    b_lo = np.where(vertical, np.where(on, -np.inf, np.inf), b_lo)
-    b_hi = np.where(vertical, np.where(on, np.inf, -np.inf), b_hi)
-    band_lo = np.where(moving, np.maximum(a_lo, b_lo), np.inf)
-    band_hi = np.where(moving, np.minimum(a_hi, b_hi), -np.inf)
-    band = band_hi >= band_lo
-    lo = np.where(band, np.minimum(lo, band_lo), lo)
-    hi = np.where(band, np.maximum(hi, band_hi), hi)
-    return lo, hi
+    sloped = d[:, 1] != 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        per_v = np.where(sloped, 1.0 / d[:, 1], 0.0)
+        tangent = np.where(length > 0, radius * d[:, 0] / length, 0.0) * np.abs(per_v)
+    leftward = d[:, 0] < 0
+    at_left = np.where(sloped, -tangent - p[:, 1] * per_v, np.where(leftward, 1.0, 0.0))
+    at_right = np.where(sloped, tangent - p[:, 1] * per_v, np.where(leftward, 0.0, 1.0))
+    band = radius * length * np.sign(d[:, 1])
+    px, py, qx, qy, dx, dy, band, per_v = (np.repeat(x, count) for x in (
+        p[:, 0], p[:, 1], q[:, 0], q[:, 1], d[:, 0], d[:, 1], band, per_v))
+    dv = v - py
+    across = dx * dv
+    discs = [_disc(px, v - py, radius), _disc(qx, v - qy, radius)]
+    ends = []
+    for at, side in ((at_left, 0), (at_right, 1)):
+        t = v * per_v + np.repeat(at, count)
+        at_q = t >= 1.0
+        disc = np.where(at_q, discs[1][side], discs[0][side])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            along = (across + (band if side else -band)) / dy + px
+        ends.append(np.where((t > 0.0) & ~at_q, along, disc))
+    return ends[0], ends[1]
+
+
+def _disc(centre: np.ndarray, dv: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The u-interval of a disc of ``radius`` round (centre, v - dv) on row v: empty (inf,
+    -inf) where the row passes farther than the radius."""
+    half = np.sqrt(np.maximum(radius**2 - dv**2, 0.0))
+    inside = np.abs(dv) <= radius
+    return np.where(inside, centre - half, np.inf), np.where(inside, centre + half, -np.inf)
 
 
 def capsule_cells(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float

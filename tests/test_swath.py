@@ -1,0 +1,52 @@
+"""The swath raster: a cell is covered when its centre lies within half the swath of a leg,
+decided exactly wherever the geometry is exact (legs between cell centres, as the
+completion phase flies them), including centres at exactly that distance."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from chaosmission.grid import rasterize
+from chaosmission.projection import LocalField, LocalFrame
+from chaosmission.swath import capsule_cells
+
+GRID = rasterize(LocalField(LocalFrame(8.55, 47.40), shapely.box(0, 0, 40, 30), (), None),
+                 1.0, 0.0, 0.0, 0.0)
+centre = st.tuples(st.integers(0, 39), st.integers(0, 29))
+
+
+def exact_distance_squared(p: tuple[int, int], q: tuple[int, int], cell: tuple[int, int]
+                           ) -> Fraction:
+    """Squared distance from a cell centre to leg pq, all on the half-metre lattice."""
+    (px, py), (qx, qy), (x, y) = ([Fraction(2 * c + 1, 2) for c in xy] for xy in (p, q, cell))
+    dx, dy = qx - px, qy - py
+    length2 = dx * dx + dy * dy
+    t = 0 if length2 == 0 else min(1, max(0, ((x - px) * dx + (y - py) * dy) / length2))
+    return (px + t * dx - x) ** 2 + (py + t * dy - y) ** 2
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=centre, q=centre, radius=st.sampled_from([1.0, 2.0, 2.5, 5.0]),
+       axis=st.sampled_from(["any", "u", "v", "point"]))
+def test_capsule_cells_are_the_centres_within_the_radius_ties_included(p, q, radius, axis):
+    q = {"any": q, "u": (q[0], p[1]), "v": (p[0], q[1]), "point": p}[axis]
+    uv = np.array([p, q], float) + 0.5
+    leg, row, col = capsule_cells(GRID, uv[:1], uv[1:], radius)
+    got = set(zip(col.tolist(), row.tolist(), strict=True))
+    want = {(i, j) for i in range(GRID.shape[1]) for j in range(GRID.shape[0])
+            if exact_distance_squared(p, q, (i, j)) <= Fraction(radius) ** 2}
+    assert got == want and (leg == 0).all()
+
+
+def test_a_leg_at_three_four_five_reaches_the_tangent_cell():
+    """Cells exactly a radius away from a leg's interior, by a 3-4-5 triangle."""
+    p, q = (5, 5), (11, 13)  # direction (3, 4) * 2; (4, -3) is perpendicular to it
+    leg, row, col = capsule_cells(GRID, np.array([p], float) + 0.5,
+                                  np.array([q], float) + 0.5, 5.0)
+    cells = set(zip(col.tolist(), row.tolist(), strict=True))
+    assert (5 + 3 + 4, 5 + 4 - 3) in cells and (5 + 3 + 5, 5 + 4 - 3) not in cells
