@@ -94,7 +94,7 @@ from chaosmission.decomposition import Decomposition, Rect
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
 from chaosmission.routing import INSET_M, free_legs
-from chaosmission.swath import capsule_cells, capsule_runs
+from chaosmission.swath import capsule_cells, capsule_spans
 
 DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by the later loops of a coverage
@@ -312,16 +312,23 @@ class CoverageRaster:
         self._before[rows, 1:] = np.cumsum(self._tiles[rows], axis=1, dtype=np.int32)[
             :, :self._before.shape[1] - 1]
 
-    def _count(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
-        """Uncovered cells of each ``row`` left of column ``col`` (``col`` up to the width)."""
-        return self._before[row, col // COUNT_TILE] + self._within[row, col]
+    def _between(self, row: np.ndarray, first: np.ndarray, end: np.ndarray) -> np.ndarray:
+        """Uncovered cells of each ``row`` in columns ``first`` to ``end`` (exclusive, up to
+        the width; ``end`` >= ``first``).
+
+        Flat indices into the raveled tables, each row's offsets computed once: a 2-D fancy
+        index costs half as much again on the gains' hundreds of thousands of runs."""
+        before, within = self._before.reshape(-1), self._within.reshape(-1)
+        by_tile, by_cell = row * self._before.shape[1], row * self._within.shape[1]
+        return ((np.take(before, by_tile + end // COUNT_TILE) + np.take(within, by_cell + end))
+                - (np.take(before, by_tile + first // COUNT_TILE)
+                   + np.take(within, by_cell + first)))
 
     def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
         """Uncovered free cells each leg start -> ends[i] would cover."""
         starts = np.repeat(np.asarray(start, float)[None, :], len(ends), axis=0)
-        leg, row, first, end = capsule_runs(self.grid, starts, ends, self.radius)
-        fresh = self._count(row, end) - self._count(row, first)
-        return np.bincount(leg, weights=fresh, minlength=len(ends))
+        leg, row, first, end = capsule_spans(self.grid, starts, ends, self.radius)
+        return np.bincount(leg, weights=self._between(row, first, end), minlength=len(ends))
 
     def fly(self, start: Point, end: Point) -> None:
         """Mark the cells a leg covers."""
