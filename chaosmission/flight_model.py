@@ -340,16 +340,20 @@ class FlightModel:
         unclipped_m = np.maximum(b * switch / (2.0 * accel) + (switch**2 - corner_out**2)
                                  / (2.0 * accel) - stop, 0.0)
 
-        def brake_from(v: np.ndarray) -> np.ndarray:
-            reach = (v * v + b * v - corner_out**2) / (2.0 * accel) - stop
-            return np.where(v > switch, np.maximum(reach, 0.0), 0.0)
-
-        def needed(peak: np.ndarray) -> np.ndarray:
-            return (entry + peak) / 2.0 * _ramp_s(peak - entry, accel, jerk) + brake_from(peak)
+        def needed(peak: np.ndarray, legs: np.ndarray | slice = slice(None)) -> np.ndarray:
+            """Distance to reach ``peak`` and brake from it, for the ``legs`` selected."""
+            first, out, brake_at = entry[legs], corner_out[legs], switch[legs]
+            reach = (peak * peak + b * peak - out**2) / (2.0 * accel) - stop[legs]
+            braking = np.where(peak > brake_at, np.maximum(reach, 0.0), 0.0)
+            return (first + peak) / 2.0 * _ramp_s(peak - first, accel, jerk) + braking
 
         high = np.full_like(entry, v_max)
         reaches = needed(high) <= travel
-        low = _largest_not_over(lambda v: needed(v) > travel, entry, high)
+        # Only the legs too short for the cruise speed need their peak searched for.
+        short = np.flatnonzero(~reaches)
+        low = entry.copy()
+        low[short] = _largest_not_over(lambda v: needed(v, short) > travel[short],
+                                       entry[short], high[short])
         peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
         final = np.clip(switch, 1e-3, peak)
         braking = np.where(peak > final, (peak - final) / accel + b / (2.0 * accel)
