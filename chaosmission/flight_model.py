@@ -340,26 +340,29 @@ class FlightModel:
         unclipped_m = np.maximum(b * switch / (2.0 * accel) + (switch**2 - corner_out**2)
                                  / (2.0 * accel) - stop, 0.0)
 
-        def needed(peak: np.ndarray, legs: np.ndarray | slice = slice(None)) -> np.ndarray:
-            """Distance to reach ``peak`` and brake from it, for the ``legs`` selected."""
-            first, out, brake_at = entry[legs], corner_out[legs], switch[legs]
-            reach = (peak * peak + b * peak - out**2) / (2.0 * accel) - stop[legs]
+        def needed(peak: np.ndarray, first: np.ndarray, out: np.ndarray, brake_at: np.ndarray,
+                   stop_m: np.ndarray) -> np.ndarray:
+            """Distance to reach ``peak`` from ``first`` and brake from it to ``out``
+            (the braking curve from ``brake_at`` on) ``stop_m`` before the waypoint."""
+            reach = (peak * peak + b * peak - out**2) / (2.0 * accel) - stop_m
             braking = np.where(peak > brake_at, np.maximum(reach, 0.0), 0.0)
             return (first + peak) / 2.0 * _ramp_s(peak - first, accel, jerk) + braking
 
+        legs = (entry, corner_out, switch, stop)
         high = np.full_like(entry, v_max)
-        reaches = needed(high) <= travel
+        reaches = needed(high, *legs) <= travel
         # Only the legs too short for the cruise speed need their peak searched for.
         short = np.flatnonzero(~reaches)
+        some, travel_some = tuple(x[short] for x in legs), travel[short]
         low = entry.copy()
-        low[short] = _largest_not_over(lambda v: needed(v, short) > travel[short],
+        low[short] = _largest_not_over(lambda v: needed(v, *some) > travel_some,
                                        entry[short], high[short])
         peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
         final = np.clip(switch, 1e-3, peak)
         braking = np.where(peak > final, (peak - final) / accel + b / (2.0 * accel)
                            * np.log(peak / final) + np.where(peak > switch, unclipped_m, 0.0)
                            / final, 0.0)
-        cruising = np.maximum(travel - needed(peak), 0.0) / peak
+        cruising = np.maximum(travel - needed(peak, *legs), 0.0) / peak
         base = _ramp_s(peak - entry, accel, jerk) + cruising + braking
         lag = 1.0 - np.exp(-np.maximum(cruising - PX4_LAG_AFTER_S, 0.0) / PX4_LAG_TAU_S)
         turn = np.where(at_corner, start * 45.0 / self.value("MPC_YAWRAUTO_MAX"), 0.0)
