@@ -1,8 +1,8 @@
 """From a plan to the files a vehicle and its operator use: one set per sortie.
 
 ``chaosmission plan`` calls :func:`fit_field_for_vehicle` before planning, so the path is
-planned against the very fence the vehicle will enforce, then passes
-:func:`export_writers` to ``write_plan_folder``. The writers share one :class:`Exporter`,
+planned against the very fence the vehicle will enforce, then passes the writers of
+:func:`exporter_from`'s :class:`Exporter` to ``write_plan_folder``. The writers share it,
 which splits the plan into sorties once (every sortie through the safety gate, legs home
 included) and writes, for every sortie N (also when there is only one):
 
@@ -24,6 +24,7 @@ import json
 import os
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TypeVar
@@ -33,6 +34,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from chaosmission.atomic import atomic_write_bytes
 from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.fence import (
     fence_item_count,
@@ -48,6 +50,7 @@ from chaosmission.mission import END_ACTIONS, FIRMWARES, MissionSettings, build_
 from chaosmission.outputs import finite_or_none, report, write_json
 from chaosmission.pipeline import Plan, PlanSettings
 from chaosmission.preflight import SortieNeeds, parameters_report, sortie_needs
+from chaosmission.preview_worker import PreviewWorker
 from chaosmission.projection import LocalFrame, frame_centred_on
 from chaosmission.qgc_plan import write_plan
 from chaosmission.safety import check_bundle
@@ -301,15 +304,11 @@ def _free_area_m2(field: Field, frame: LocalFrame) -> float:
     return local_area(free_area(field.geofence, field.nofly), frame)
 
 
-def export_writers(args: argparse.Namespace, fence_fit: FieldFit | None = None) -> list[Writer]:
-    """The writers for every export the options ask for, and the report.json additions."""
-    formats = tuple(_option(args, "format", FORMATS))
-    exporter = Exporter(mission_settings_from(args), limits_from(args), fence_fit, formats)
-    writers: list[Writer] = [exporter.write_sorties]
-    if "png" in formats:
-        writers.append(exporter.write_preview)
-    writers.append(exporter.write_report)
-    return writers
+def exporter_from(args: argparse.Namespace, fence_fit: FieldFit | None = None) -> Exporter:
+    """The exporter for the options (bad mission options are refused here, before any
+    planning work)."""
+    return Exporter(mission_settings_from(args), limits_from(args), fence_fit,
+                    tuple(_option(args, "format", FORMATS)))
 
 
 @dataclass(frozen=True)
@@ -332,6 +331,27 @@ class Exporter:
         self.timings_s: dict[str, float] = {}
         self._patrol: tuple[Plan, Patrol] | None = None
         self._fence_and_rally: tuple[Plan, FenceAndRally] | None = None
+        self._preview_worker: PreviewWorker | None = None
+
+    def writers(self) -> list[Writer]:
+        """The writers for every export the formats ask for, and the report.json additions
+        (after ``write_core``)."""
+        if "png" not in self.formats:
+            return [self.write_sorties, self.write_report]
+        return [self.send_preview, self.write_sorties, self.write_preview, self.write_report]
+
+    @contextmanager
+    def preview_in_background(self) -> Iterator[None]:
+        """Within the block, preview.png is rendered by a worker process forked now (see
+        :mod:`chaosmission.preview_worker`), which is stopped when the block ends."""
+        if "png" in self.formats:
+            self._preview_worker = PreviewWorker.start()
+        try:
+            yield
+        finally:
+            if self._preview_worker is not None:
+                self._preview_worker.close()
+                self._preview_worker = None
 
     def patrol(self, plan: Plan) -> Patrol:
         """The plan's sorties, computed on first use (and gated, leg by leg)."""
@@ -381,16 +401,26 @@ class Exporter:
                 write_sortie_geojson(bundle, stem.with_suffix(".geojson"), sortie.index,
                                      sortie.length_m, sortie.flight_time_s)
 
-    def write_preview(self, plan: Plan, folder: Path) -> None:
-        """preview.png of the whole patrol."""
-        # Imported here: matplotlib takes about half a second to import, which every CLI
-        # command would pay at start-up otherwise.
-        from chaosmission.preview import write_preview
+    def send_preview(self, plan: Plan, folder: Path) -> None:
+        """Hand the plan and its patrol to the preview worker, if there is one, so that it
+        renders while the sorties are written."""
+        if self._preview_worker is not None:
+            self._preview_worker.submit(plan, self.patrol(plan))
 
-        patrol = self.patrol(plan)
+    def write_preview(self, plan: Plan, folder: Path) -> None:
+        """preview.png of the whole patrol: the worker's picture, or rendered here."""
         start = time.perf_counter()
-        write_preview(plan, patrol, folder / "preview.png")
-        self.timings_s["preview"] = time.perf_counter() - start
+        if self._preview_worker is not None:
+            png, self.timings_s["preview"] = self._preview_worker.result()
+            self.timings_s["preview_wait"] = time.perf_counter() - start
+        else:
+            # Imported here: matplotlib takes about half a second to import, which every
+            # CLI command would pay at start-up otherwise.
+            from chaosmission.preview import preview_png
+
+            png = preview_png(plan, self.patrol(plan))
+            self.timings_s["preview"] = time.perf_counter() - start
+        atomic_write_bytes(folder / "preview.png", png)
 
     def write_report(self, plan: Plan, folder: Path) -> None:
         """report.json with the sortie, patrol, item and fence-fit sections added."""

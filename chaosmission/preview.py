@@ -13,6 +13,7 @@ is needed.
 
 from __future__ import annotations
 
+import io
 import math
 import os
 from pathlib import Path
@@ -28,7 +29,7 @@ from matplotlib.path import Path as MplPath
 from matplotlib.ticker import MaxNLocator
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
-from chaosmission.atomic import atomic_write_with
+from chaosmission.atomic import atomic_write_bytes
 from chaosmission.coverage import TRANSITION
 from chaosmission.decomposition import Rect
 from chaosmission.metrics import (  # noqa: E402
@@ -46,8 +47,14 @@ DPI = 110
 
 def write_preview(plan: Plan, patrol: Patrol, path: str | os.PathLike[str]) -> Path:
     """Render the preview and write it as a PNG at ``path`` atomically."""
-    figure = render_preview(plan, patrol)
-    return atomic_write_with(path, lambda tmp: figure.savefig(tmp, format="png", dpi=DPI))
+    return atomic_write_bytes(path, preview_png(plan, patrol))
+
+
+def preview_png(plan: Plan, patrol: Patrol) -> bytes:
+    """The preview as PNG bytes."""
+    buffer = io.BytesIO()
+    render_preview(plan, patrol).savefig(buffer, format="png", dpi=DPI)
+    return buffer.getvalue()
 
 
 def render_preview(plan: Plan, patrol: Patrol) -> Figure:

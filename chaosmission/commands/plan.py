@@ -8,7 +8,7 @@ from pathlib import Path
 
 from chaosmission.coverage import ORDERS
 from chaosmission.errors import ChaosmissionError
-from chaosmission.exports import add_mission_options, export_writers, load_fitted_field
+from chaosmission.exports import add_mission_options, exporter_from, load_fitted_field
 from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.metrics import DEFAULT_SWATH_M
 from chaosmission.outputs import check_output_folder, write_core, write_plan_folder
@@ -182,10 +182,11 @@ def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
     check_output_folder(out_dir)  # before the planning work, not after it
     given, fitted, fit, timings = load_fitted_field(
         args.field, getattr(args, "max_fence_items", None), settings)
-    writers = [write_core, *export_writers(args, fit)]  # refuses bad mission options first
-    plan = plan_field(fitted, settings, original=None if fitted is given else given)
-    plan.timings_s.update(timings)
-    return plan, write_plan_folder(plan, out_dir, writers)
+    exporter = exporter_from(args, fit)  # refuses bad mission options first
+    with exporter.preview_in_background():
+        plan = plan_field(fitted, settings, original=None if fitted is given else given)
+        plan.timings_s.update(timings)
+        return plan, write_plan_folder(plan, out_dir, [write_core, *exporter.writers()])
 
 
 def run(args: argparse.Namespace) -> int:

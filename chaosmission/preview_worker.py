@@ -1,0 +1,109 @@
+"""preview.png rendered on the second core while the main process plans and writes.
+
+Importing matplotlib (about 0.4 s) and rendering the picture (0.4-1 s) are a third to a half
+of a small field's whole ``plan`` command, and neither needs anything from the planner until
+the patrol exists. So the command forks a worker before it plans: the worker imports
+matplotlib while the planner works, waits for the plan and its patrol, renders the PNG into
+memory and sends the bytes back; the main process writes them into the plan folder's
+staging directory with every other file, so the worker never touches the output and a
+failure anywhere still leaves no partial folder. The picture is the same bytes either way.
+
+The worker is a fork, which is only safe in a process with one thread: a lock another thread
+holds at the fork stays held in the child for ever. Where there is more than one thread, or
+no fork (Windows, macOS's default), the preview is rendered in the main process, as before.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import threading
+import time
+from multiprocessing.connection import Connection
+from typing import TYPE_CHECKING
+
+from chaosmission.outputs import OutputError
+
+if TYPE_CHECKING:
+    from chaosmission.pipeline import Plan
+    from chaosmission.sorties import Patrol
+
+# How long the main process waits for the picture once it has written everything else: far
+# above the seconds a 16 km² field takes, so only a hung worker reaches it.
+RESULT_TIMEOUT_S = 600.0
+
+
+class PreviewWorker:
+    """A forked process that renders one preview.png (see the module docstring)."""
+
+    def __init__(self, process: multiprocessing.process.BaseProcess, conn: Connection) -> None:
+        self._process, self._conn = process, conn
+        self._submitted = self._lost = False
+
+    @classmethod
+    def start(cls) -> PreviewWorker | None:
+        """Fork the worker, or None where forking is not safe or not available."""
+        if threading.active_count() > 1 or "fork" not in multiprocessing.get_all_start_methods():
+            return None
+        context = multiprocessing.get_context("fork")
+        ours, theirs = context.Pipe()
+        process = context.Process(target=_serve, args=(theirs,), daemon=True,
+                                  name="chaosmission-preview")
+        process.start()
+        theirs.close()
+        return cls(process, ours)
+
+    def submit(self, plan: Plan, patrol: Patrol) -> None:
+        """Hand over the plan and its patrol; the worker starts rendering. A worker that
+        is gone is reported by :meth:`result`, where the command waits for the picture."""
+        self._submitted = True
+        try:
+            self._conn.send((plan, patrol))
+        except OSError:
+            self._lost = True
+
+    def result(self) -> tuple[bytes, float]:
+        """The PNG and the seconds the worker spent rendering it; the worker is done after.
+
+        Raises OutputError if the worker failed, died or did not answer in time."""
+        try:
+            if not self._submitted:
+                raise OutputError("preview.png: internal error (no plan was sent to the "
+                                  "preview worker)")
+            if self._lost:
+                raise EOFError
+            if not self._conn.poll(RESULT_TIMEOUT_S):
+                raise OutputError(f"preview.png: the preview worker did not answer within "
+                                  f"{RESULT_TIMEOUT_S:.0f} s")
+            status, payload, seconds = self._conn.recv()
+        except (EOFError, OSError):
+            raise OutputError("preview.png: the preview worker died before it finished "
+                              "(out of memory?)") from None
+        finally:
+            self.close()
+        if status != "ok":
+            raise OutputError(f"preview.png: cannot render the preview ({payload})")
+        return payload, seconds
+
+    def close(self) -> None:
+        """Stop the worker if it still runs (also when the command failed before)."""
+        self._conn.close()
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join(timeout=5.0)
+
+
+def _serve(conn: Connection) -> None:
+    """The worker: import matplotlib now, render when the plan arrives."""
+    from chaosmission.preview import preview_png
+
+    try:
+        plan, patrol = conn.recv()
+    except EOFError:  # the command failed before it had a plan
+        return
+    start = time.perf_counter()
+    try:
+        png = preview_png(plan, patrol)
+    except Exception as exc:  # noqa: BLE001 - sent back and raised there as one line
+        conn.send(("error", f"{type(exc).__name__}: {exc}", 0.0))
+        return
+    conn.send(("ok", png, time.perf_counter() - start))
