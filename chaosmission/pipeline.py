@@ -245,9 +245,9 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
                                                          settings.flight_model))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
-    score = None if record is None else replace(pooled_score(
-        [record], [settings.flight_model.leg_times(path.uv)]),
-        corridor_share=corridor_share(parts, settings.swath_m))
+    score = None if record is None else _timed(timings, "predictability", lambda: replace(
+        pooled_score([record], [settings.flight_model.leg_times(path.uv)]),
+        corridor_share=corridor_share(parts, settings.swath_m)))
     return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                 checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces, score)
 

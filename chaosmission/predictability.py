@@ -18,27 +18,34 @@ the modelled flight time of the leg reaching it ("timed", what an intruder who w
 the clock sees); and per phase (coverage, transition including entries, lap, completion).
 
 The observer watches the planner while it plans (its guesses use their own random
-generator and never feed back, so the plan is the one planned without it). A plan's own
-score may guess only a sample of the waypoints, spread evenly along the path: ``every``
-doubles whenever more than twice ``sample`` guesses are kept, and the kept ones are the
-multiples of it.
+generator and never feed back, so the plan is the one planned without it). It notes, per
+waypoint, what it would need to guess it (the candidate draw, the point before, the
+coverage flown so far as a count of the raster's updates) and guesses once the plan is
+done, replaying the coverage up to each waypoint it guesses: a plan's own score guesses only
+a sample of the waypoints, spread evenly along the path (every ``every``-th, ``every`` the
+least power of two that keeps at most twice ``sample``), and only those cost a guess. In
+path order, so with every waypoint guessed its random draws are those of guessing while
+planning.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from chaosmission.decomposition import Decomposition
-from chaosmission.guided import CORRIDOR_SWATHS, Draw, GuidedPolicy
+from chaosmission.guided import CORRIDOR_SWATHS, CoverageRaster, Draw, GuidedPolicy, Point
 
 NOISE_M = 1.0
 SAMPLES = 64
 PHASES = ("coverage", "transition", "lap", "completion")
 # A plan's own score guesses between this many and twice as many waypoints.
 REPORT_SAMPLE = 32
+
+Guess = Callable[[], np.ndarray] | tuple[float, float] | np.ndarray
 
 
 class Record:
@@ -51,29 +58,39 @@ class Record:
         self.decomposition = decomposition
         self.sample = sample
         self.every = 1
-        self._guessed = 0
-        self.observer: list[float] = []
+        self._guesses: list[Guess | None] = []
+        self._actual: list[np.ndarray] = []
+        self._observer: list[float] | None = None
         self.centre: list[float] = []
         self.phase: list[str] = []
 
-    def wanted(self) -> bool:
-        """Whether the observer guesses the next waypoint (see the module docstring)."""
-        return len(self.observer) % self.every == 0
-
-    def add(self, predicted, actual, phase: str) -> None:
-        """One waypoint: ``predicted`` None where the observer did not guess."""
+    def add(self, predicted: Guess | None, actual, phase: str) -> None:
+        """One waypoint: ``predicted`` the observer's guess, or how to make it once the
+        plan is done (a callable), or None where it does not guess."""
         actual = np.asarray(actual, float)
         rect = self.decomposition.subregions[self.decomposition.region_of(*actual)].rect
-        self.observer.append(math.nan if predicted is None else
-                             float(np.hypot(*(np.asarray(predicted) - actual))))
+        self._guesses.append(predicted)
+        self._actual.append(actual)
+        self._observer = None
         self.centre.append(float(np.hypot(*(np.asarray(rect.centre) - actual))))
         self.phase.append(phase)
-        self._guessed += predicted is not None
-        if self.sample is not None and self._guessed > 2 * self.sample:
-            self.every *= 2
-            index = np.arange(len(self.observer))
-            self.observer = np.where(index % self.every == 0, self.observer, math.nan).tolist()
-            self._guessed = int(np.isfinite(self.observer).sum())
+
+    @property
+    def observer(self) -> list[float]:
+        """The observer's error per waypoint, nan where it does not guess (the sample of
+        the module docstring): the guesses are made on first use, in path order."""
+        if self._observer is None:
+            guessable = np.array([g is not None for g in self._guesses], dtype=bool)
+            index = np.arange(len(guessable))
+            while (self.sample is not None
+                   and (guessable & (index % self.every == 0)).sum() > 2 * self.sample):
+                self.every *= 2
+            self._observer = [
+                float(np.hypot(*(np.asarray(guess() if callable(guess) else guess) - actual)))
+                if guess is not None and k % self.every == 0 else math.nan
+                for k, (guess, actual) in enumerate(zip(self._guesses, self._actual,
+                                                        strict=True))]
+        return self._observer
 
     def noisy(self, point) -> np.ndarray:
         """``point`` as the observer sees it."""
@@ -155,12 +172,27 @@ def pooled_score(records: list[Record], seconds: list[np.ndarray]) -> Predictabi
 
 
 class ObservedGuided(GuidedPolicy):
-    """The guided policy, with the observer guessing before each waypoint it samples."""
+    """The guided policy, with the observer noting before each waypoint how to guess it
+    (see the module docstring)."""
 
     def __init__(self, record: Record, *args, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.record = record
         self._phase = "coverage"
+        # Every update of the coverage raster, in order: ("fly", start, end) or a reset.
+        self._updates: list[tuple[str, Point, Point]] = []
+        self._replay: CoverageRaster | None = None
+        self._replayed = 0
+
+    def _fly(self, point: Point) -> Point:
+        self._updates.append(("fly", self.last, point))
+        return super()._fly(point)
+
+    def new_pass(self) -> None:
+        """As the policy; the raster's reset and the flight on from the current point are
+        noted for the replay."""
+        self._updates += [("reset", self.last, self.last), ("fly", self.last, self.last)]
+        super().new_pass()
 
     def cover(self, rect, point, n):
         """As the policy; its waypoints are the coverage phase."""
@@ -178,22 +210,44 @@ class ObservedGuided(GuidedPolicy):
         return super().enter(rects, point, completing)
 
     def _take(self, draw: Draw, points, score):
-        predicted = None
-        if self.record.wanted():
-            rng = self.record.rng
-            last = tuple(self.record.noisy(self.last))
-            predicted = self.guess(draw, last, rng, SAMPLES,
-                                   away_from=self.guess(draw, last, rng, SAMPLES))
+        seen = (self.last, self.previous, len(self._updates))
         actual = super()._take(draw, points, score)
-        self.record.add(predicted, np.asarray(actual), self._phase)
+        self.record.add(lambda: self._guess_after(draw, *seen), np.asarray(actual),
+                        self._phase)
         return actual
+
+    def _guess_after(self, draw: Draw, last: Point, previous: Point | None,
+                     updates: int) -> np.ndarray:
+        """The observer's guess of the waypoint drawn from ``draw`` after ``last`` (and
+        ``previous``), with the coverage replayed to its first ``updates`` updates; the
+        planner's own state is put back after."""
+        if self._replay is None or updates < self._replayed:
+            self._replay, self._replayed = CoverageRaster(self.raster.grid,
+                                                          self.raster.radius), 0
+        for kind, start, end in self._updates[self._replayed:updates]:
+            if kind == "reset":
+                self._replay.reset()
+            else:
+                self._replay.fly(start, end)
+        self._replayed = updates
+        planner = (self.raster, self.last, self.previous)
+        self.raster, self.last, self.previous = self._replay, last, previous
+        try:
+            rng = self.record.rng
+            seen = tuple(self.record.noisy(last))
+            return self.guess(draw, seen, rng, SAMPLES, away_from=self.guess(draw, seen, rng,
+                                                                             SAMPLES))
+        finally:
+            self.raster, self.last, self.previous = planner
 
     def perimeter(self, rect, point):
         """As the policy; the observer knows the corners but the lap's direction."""
         lap = super().perimeter(rect, point)
+        rng = self.record.rng
         for k, corner in enumerate(lap):
-            guess = corner if self.record.wanted() else None
-            if guess is not None and k == 1 and len(lap) == 5:  # the secret direction
-                guess = lap[1] if self.record.rng.random() < 0.5 else lap[3]
-            self.record.add(guess, corner, "lap")
+            if k == 1 and len(lap) == 5:  # the secret direction
+                self.record.add(lambda lap=lap: lap[1] if rng.random() < 0.5 else lap[3],
+                                corner, "lap")
+            else:
+                self.record.add(corner, corner, "lap")
         return lap

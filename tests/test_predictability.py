@@ -43,14 +43,16 @@ def test_a_perfect_guess_scores_0_and_the_blind_guess_scores_1():
 
 
 def test_the_sample_is_spread_evenly_and_bounded():
+    """Of 100 waypoints, between 4 and 8 are guessed, every 16th from the first, and only
+    those guesses are made."""
     record = _square_record(sample=4)
-    guessed = []
+    made = []
     for k in range(100):
-        guessed.append(record.wanted())
-        record.add((50.0, 50.0) if guessed[-1] else None, (10.0, 10.0 + k % 80), "coverage")
+        record.add(lambda k=k: made.append(k) or (50.0, 50.0), (10.0, 10.0 + k % 80),
+                   "coverage")
     kept = np.flatnonzero(np.isfinite(record.observer))
-    assert 4 <= len(kept) <= 9
-    assert (kept % record.every == 0).all() and kept[0] == 0
+    assert 4 <= len(kept) <= 8 and record.every == 16
+    assert (kept % record.every == 0).all() and kept[0] == 0 and made == kept.tolist()
 
 
 @settings(max_examples=50, deadline=None)
