@@ -61,7 +61,25 @@ def sample_polyline(uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndar
 
 def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     """Boolean (rows, columns) mask of free cells whose centre is within swath/2 of the path."""
-    return first_cover_leg(grid, uv, swath_m) >= 0
+    covered = np.zeros(grid.shape, dtype=bool)
+    mark_covered(covered, grid, uv, swath_m)
+    return covered
+
+
+def mark_covered(covered: np.ndarray, grid: Grid, uv: np.ndarray, swath_m: float) -> None:
+    """Set ``covered`` (a (rows, columns) mask, in place) at every free cell whose centre is
+    within swath/2 of the path ``uv`` (a path of one point is one leg of length 0): the
+    cells :func:`first_cover_leg` finds, without the sorting that finds each one's leg."""
+    uv = np.asarray(uv, float).reshape(-1, 2)
+    if len(uv) == 1:
+        uv = np.vstack([uv, uv])
+    flat, free = covered.reshape(-1), grid.free.reshape(-1)
+    cols = grid.shape[1]
+    for lo in range(0, len(uv) - 1, LEG_BATCH):
+        hi = min(lo + LEG_BATCH, len(uv) - 1)
+        _, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
+        cells = row * cols + col
+        flat[cells[free[cells]]] = True
 
 
 def swath_cells_shape(grid: Grid, size: float) -> tuple[int, int]:

@@ -27,19 +27,17 @@ sortie flies the safe leg and lands (``end_used`` records which).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.flight_model import FlightModel, SortieTime
-from chaosmission.grid import Grid
 from chaosmission.metrics import (
-    covered_cells,
     cumulative_length,
     cumulative_time,
+    mark_covered,
     path_length,
-    sample_polyline,
 )
 from chaosmission.mission import MissionSettings, count_items
 from chaosmission.pipeline import Plan
@@ -52,10 +50,6 @@ from chaosmission.safety import GateResult
 #   20-30 % left for wind, a go-around and battery ageing.
 DEFAULT_MAX_ITEMS = 500
 DEFAULT_ENDURANCE_MIN = 20.0
-# Coverage is measured on pieces of path at most this long (m), a few at a time, each on
-# its own small window of cells.
-COVERAGE_PIECE_M = 20.0
-COVERAGE_CHUNK_LEGS = 4
 
 
 class SortieError(PlanningError):
@@ -346,32 +340,9 @@ class _Splitter:
     def _cover(self, uv: np.ndarray) -> tuple[float, float]:
         """Fractions of the free cells this sortie newly covers, and covered after it."""
         before = int(self.covered.sum())
-        grid, swath = self.plan.grid, self.plan.settings.swath_m
-        dense, _ = sample_polyline(uv, COVERAGE_PIECE_M)
-        for first in range(0, max(1, len(dense) - 1), COVERAGE_CHUNK_LEGS):
-            chunk = dense[first:first + COVERAGE_CHUNK_LEGS + 1]
-            rows, cols, window = _window(grid, chunk, swath)
-            self.covered[rows, cols] |= covered_cells(window, chunk, swath)
+        mark_covered(self.covered, self.plan.grid, uv, self.plan.settings.swath_m)
         after = int(self.covered.sum())
         return (after - before) / self.free_cells, after / self.free_cells
-
-
-def _window(grid: Grid, uv: np.ndarray, swath_m: float) -> tuple[slice, slice, Grid]:
-    """The part of ``grid`` within a swath of the points' bounding box, as a grid itself.
-
-    Cells farther than half a swath from every point cannot be covered by them, so the
-    coverage of a piece of path is exact on this window, and far cheaper than on the whole
-    field (the distance transform inside ``covered_cells`` is linear in the cells).
-    """
-    r = grid.resolution_m
-    rows, cols = grid.shape
-    lo = np.floor((uv.min(axis=0) - swath_m - (grid.origin_u, grid.origin_v)) / r)
-    hi = np.ceil((uv.max(axis=0) + swath_m - (grid.origin_u, grid.origin_v)) / r)
-    i0, j0 = int(np.clip(lo[0], 0, cols)), int(np.clip(lo[1], 0, rows))
-    i1, j1 = int(np.clip(hi[0], i0 + 1, cols)), int(np.clip(hi[1], j0 + 1, rows))
-    window = replace(grid, origin_u=grid.origin_u + i0 * r, origin_v=grid.origin_v + j0 * r,
-                     free=grid.free[j0:j1, i0:i1])
-    return slice(j0, j1), slice(i0, i1), window
 
 
 def _same(a: Point, b: Point) -> bool:
