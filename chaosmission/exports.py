@@ -243,9 +243,11 @@ def merge_sequence(field: Field, zones: list[Polygon], frame: LocalFrame,
     """
     home = Point(field.home) if field.home is not None else None
     allowed = pieces(zones)
+    known: dict[tuple[Polygon, Polygon], tuple[float, Polygon]] = {}
     yield zones
     while len(zones) > 1:
-        for _, a, b, hull in sorted(_merge_candidates(zones, frame), key=lambda c: c[:3]):
+        for _, a, b, hull in sorted(_merge_candidates(zones, frame, known),
+                                    key=lambda c: c[:3]):
             if home is not None and hull.intersects(home):
                 continue
             merged = _with_hull(zones, a, b, hull)
@@ -257,13 +259,28 @@ def merge_sequence(field: Field, zones: list[Polygon], frame: LocalFrame,
             return
 
 
-def _merge_candidates(zones: list[Polygon], frame: LocalFrame):
-    """(area added in m2, a, b, convex hull) for every pair of zones."""
-    areas = [local_area(z, frame) for z in zones]
-    for a in range(len(zones)):
-        for b in range(a + 1, len(zones)):
-            hull = shapely.union_all([zones[a], zones[b]]).convex_hull
-            yield local_area(hull, frame) - areas[a] - areas[b], a, b, hull
+def _merge_candidates(zones: list[Polygon], frame: LocalFrame,
+                      known: dict[tuple[Polygon, Polygon], tuple[float, Polygon]]):
+    """(area added in m2, a, b, convex hull) for every pair of zones.
+
+    A pair's hull and cost stay the same while both zones do, so ``known`` keeps them from
+    one merge to the next, and only the pairs with a new zone are computed: all at once,
+    one union and hull per pair in shapely's array functions and one projection of all
+    their vertices (the pairs times the merges were the fence fit's cost)."""
+    a, b = np.triu_indices(len(zones), k=1)
+    new = [k for k, (i, j) in enumerate(zip(a, b, strict=True))
+           if (zones[i], zones[j]) not in known]
+    if new:
+        geoms = np.asarray(zones, dtype=object)
+        ia, ib = a[new], b[new]
+        hulls = shapely.convex_hull(shapely.union_all(np.column_stack([geoms[ia], geoms[ib]]),
+                                                      axis=1))
+        areas = shapely.area(frame.geometry_to_local(geoms))
+        added = shapely.area(frame.geometry_to_local(hulls)) - areas[ia] - areas[ib]
+        for i, j, cost, hull in zip(ia, ib, added, hulls, strict=True):
+            known[(zones[i], zones[j])] = (float(cost), hull)
+    return [(*known[(zones[i], zones[j])][:1], int(i), int(j), known[(zones[i], zones[j])][1])
+            for i, j in zip(a, b, strict=True)]
 
 
 def _with_hull(zones: list[Polygon], a: int, b: int, hull: Polygon) -> list[Polygon]:

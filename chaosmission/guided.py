@@ -387,6 +387,7 @@ class GuidedPolicy:
         shapely.prepare(self._free_region)
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._lapped: set[Rect] = set()
+        self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
         self.raster.fly(self.last, point)
@@ -569,7 +570,7 @@ class GuidedPolicy:
         cells: a lap on that side also sweeps the neighbour's edge strip.
         """
         i0, i1, j0, j1 = self._span(rect)
-        free = np.pad(self.raster.grid.free, 1)  # outside the grid counts as blocked
+        free = self._free_padded
         sides = (free[j0 + 1:j1 + 1, i0], free[j0, i0 + 1:i1 + 1],
                  free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
         return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
