@@ -22,7 +22,6 @@ sub-region) and the one with the fewest sub-regions wins, the paper's on a tie.
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections import defaultdict
 from dataclasses import dataclass
@@ -198,34 +197,57 @@ def chain_equal_runs(free: np.ndarray) -> list[Box]:
 def greedy_sweep(free: np.ndarray) -> list[Box]:
     """Grow each open rectangle into the next row while that row's run contains it.
 
-    A row's runs are disjoint and in column order, so the one run that can contain an open
-    rectangle is found by bisection on their starts."""
+    Row by row on arrays of the open rectangles (in the order they opened): the one run
+    that can contain a rectangle is found by one ``searchsorted`` on the runs' starts; the
+    rectangles it does not contain close, in that order; the parts of each run that no
+    continuing rectangle covers open new ones, run by run from the left."""
     rows, starts, ends = row_runs(free)
-    boxes: list[Box] = []
-    open_boxes: dict[tuple[int, int], int] = {}  # (i0, i1) -> first row
     bounds = np.searchsorted(rows, np.arange(free.shape[0] + 1))
+    none = np.zeros(0, dtype=np.int64)
+    first_col, end_col, first_row = none, none, none
+    closed: list[np.ndarray] = []
     for j in range(free.shape[0] + 1):
         lo, hi = (bounds[j], bounds[j + 1]) if j < free.shape[0] else (0, 0)
-        run_starts, run_ends = starts[lo:hi].tolist(), ends[lo:hi].tolist()
-        still: dict[tuple[int, int], int] = {}
-        inside: list[list[tuple[int, int]]] = [[] for _ in run_starts]
-        for (a, b), first in open_boxes.items():
-            k = bisect.bisect_right(run_starts, a) - 1
-            if k >= 0 and b <= run_ends[k]:
-                still[(a, b)] = first
-                inside[k].append((a, b))
-            else:
-                boxes.append((a, first, b, j))
-        for s, e, taken in zip(run_starts, run_ends, inside, strict=True):
-            cursor = s
-            for a, b in sorted(taken):
-                if a > cursor:
-                    still[(cursor, a)] = j
-                cursor = b
-            if cursor < e:
-                still[(cursor, e)] = j
-        open_boxes = still
-    return boxes
+        run_starts, run_ends = starts[lo:hi], ends[lo:hi]
+        run = np.searchsorted(run_starts, first_col, side="right") - 1
+        inside = (run >= 0) & (end_col <= run_ends[np.maximum(run, 0)] if len(run_ends)
+                               else np.zeros(len(run), dtype=bool))
+        if not inside.all():
+            out = ~inside
+            closed.append(np.column_stack([first_col[out], first_row[out], end_col[out],
+                                           np.full(int(out.sum()), j)]))
+        first_col, end_col, first_row = first_col[inside], end_col[inside], first_row[inside]
+        new_first, new_end = _uncovered_parts(run_starts, run_ends, run[inside], first_col,
+                                              end_col)
+        first_col = np.concatenate([first_col, new_first])
+        end_col = np.concatenate([end_col, new_end])
+        first_row = np.concatenate([first_row, np.full(len(new_first), j)])
+    boxes = np.concatenate(closed) if closed else np.zeros((0, 4), dtype=np.int64)
+    return [(int(a), int(b), int(c), int(d)) for a, b, c, d in boxes]
+
+
+def _uncovered_parts(run_starts: np.ndarray, run_ends: np.ndarray, run: np.ndarray,
+                     first: np.ndarray, end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of each run (``run_starts``/``run_ends``) not covered by the disjoint
+    intervals [first, end) lying in run ``run``, ordered by run, then from the left."""
+    order = np.lexsort((first, run))
+    run, first, end = run[order], first[order], end[order]
+    opens = np.ones(len(run), dtype=bool)
+    opens[1:] = run[1:] != run[:-1]
+    before = np.empty_like(end)
+    before[1:] = end[:-1]
+    before[opens] = run_starts[run[opens]]  # the cursor each interval starts from
+    closes = np.ones(len(run), dtype=bool)
+    closes[:-1] = run[1:] != run[:-1]
+    cursor = run_starts.copy()
+    cursor[run[closes]] = end[closes]  # where each run's last interval leaves it
+    lo = np.concatenate([before, cursor])
+    hi = np.concatenate([first, run_ends])
+    owner = np.concatenate([run, np.arange(len(run_starts))])
+    keep = hi > lo
+    lo, hi, owner = lo[keep], hi[keep], owner[keep]
+    order = np.lexsort((lo, owner))
+    return lo[order], hi[order]
 
 
 def merge_rectangular_unions(boxes: list[Box]) -> list[Box]:
