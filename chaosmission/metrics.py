@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +26,10 @@ from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
-LEG_BATCH = 4096
+# Legs go through the swath raster in batches of about this many cells: each cell of a
+# batch costs a few dozen bytes in the passes below, so this bounds their memory (about a
+# few tens of megabytes) on any field, at no cost in speed.
+BATCH_CELLS = 500_000
 
 
 @dataclass(frozen=True)
@@ -74,12 +78,22 @@ def mark_covered(covered: np.ndarray, grid: Grid, uv: np.ndarray, swath_m: float
     if len(uv) == 1:
         uv = np.vstack([uv, uv])
     flat, free = covered.reshape(-1), grid.free.reshape(-1)
-    cols = grid.shape[1]
-    for lo in range(0, len(uv) - 1, LEG_BATCH):
-        hi = min(lo + LEG_BATCH, len(uv) - 1)
-        _, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
-        cells = row * cols + col
+    for _, cells in swath_batches(grid, uv, swath_m):
         flat[cells[free[cells]]] = True
+
+
+def swath_batches(grid: Grid, uv: np.ndarray, swath_m: float
+                  ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(leg, flat cell index) of every cell whose centre lies within swath/2 of a leg of
+    ``uv``, legs in order and each leg's cells row by row, in batches of consecutive legs
+    of about ``BATCH_CELLS`` cells (estimated from the legs' lengths)."""
+    r, cols = grid.resolution_m, grid.shape[1]
+    estimate = np.cumsum((leg_lengths(uv) + swath_m) * (swath_m + r) / r**2)
+    cuts = (np.flatnonzero(np.diff(estimate // BATCH_CELLS)) + 1).tolist()
+    for lo, hi in zip([0, *cuts], [*cuts, len(estimate)], strict=True):
+        if hi > lo:
+            leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
+            yield leg + lo, row * cols + col
 
 
 def swath_cells_shape(grid: Grid, size: float) -> tuple[int, int]:
@@ -177,14 +191,11 @@ def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     uv = np.asarray(uv, float).reshape(-1, 2)
     if len(uv) == 1:
         uv = np.vstack([uv, uv])
-    cols = grid.shape[1]
-    first = np.full(grid.free.size, -1, dtype=np.int64)
-    for lo in range(0, len(uv) - 1, LEG_BATCH):
-        hi = min(lo + LEG_BATCH, len(uv) - 1)
-        leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
-        cells, where = np.unique(row * cols + col, return_index=True)
+    first = np.full(grid.free.size, -1, dtype=np.int32)
+    for leg, cell in swath_batches(grid, uv, swath_m):
+        cells, where = np.unique(cell, return_index=True)
         fresh = first[cells] < 0
-        first[cells[fresh]] = leg[where[fresh]] + lo
+        first[cells[fresh]] = leg[where[fresh]]
     first[~grid.free.ravel()] = -1
     return first.reshape(grid.shape)
 
@@ -256,17 +267,12 @@ def _revisits(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
     """(mean over cells of their mean revisit interval, largest interval, share of free
     cells passed over at least twice), streaming the legs in batches."""
     cells = grid.free.size
-    last_leg = np.full(cells, -2, dtype=np.int64)
+    last_leg = np.full(cells, -2, dtype=np.int32)
     last_pass = np.full(cells, np.nan)
     total = np.zeros(cells)
-    gaps = np.zeros(cells, dtype=np.int64)
+    gaps = np.zeros(cells, dtype=np.int32)
     worst = np.zeros(cells)
-    cols = grid.shape[1]
-    for lo in range(0, max(len(uv) - 1, 0), LEG_BATCH):
-        hi = min(lo + LEG_BATCH, len(uv) - 1)
-        leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
-        leg = leg + lo
-        cell = row * cols + col
+    for leg, cell in swath_batches(grid, uv, swath_m):
         order = np.lexsort((leg, cell))
         cell, leg = cell[order], leg[order]
         head = np.ones(len(cell), dtype=bool)
