@@ -105,8 +105,11 @@ def run_case(name: str, queue) -> None:
 REPO = Path(__file__).resolve().parents[1]
 # Zones per km² of the 3 km field, for the scaling fields.
 ZONE_DENSITY = 50 / 9.0
+# Peak RSS of the command's process and of the largest child it waited for (the preview
+# worker, chaosmission.preview_worker), printed at exit.
 LAUNCHER = ("import atexit, resource, sys; atexit.register(lambda: sys.stderr.write("
-            "'PEAK_RSS_KB %d\\n' % resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)); "
+            "'PEAK_RSS_KB %d %d\\n' % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
+            "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))); "
             "from chaosmission.cli import main; sys.argv[0] = 'chaosmission'; sys.exit(main())")
 
 
@@ -163,17 +166,18 @@ def pip_pass_s(path: Path) -> tuple[float, int]:
     return time.perf_counter() - start, int(grid.free.size)
 
 
-def run_command(path: Path, out: Path) -> tuple[float, float, dict]:
-    """Run ``chaosmission plan`` in a fresh process: wall seconds, peak RSS (MB), timings."""
+def run_command(path: Path, out: Path) -> tuple[float, float, float, dict]:
+    """Run ``chaosmission plan`` in a fresh process: wall seconds, peak RSS (MB) of the
+    process and of its preview worker, timings."""
     argv = [sys.executable, "-c", LAUNCHER, "plan", str(path), "--seed", "4",
             "--endurance-min", "60", "--out", str(out)]
     start = time.perf_counter()
     done = subprocess.run(argv, capture_output=True, text=True, check=True)
     wall = time.perf_counter() - start
-    rss = next(int(line.split()[1]) for line in done.stderr.splitlines()
-               if line.startswith("PEAK_RSS_KB"))
+    main_kb, child_kb = next(map(int, line.split()[1:]) for line in done.stderr.splitlines()
+                             if line.startswith("PEAK_RSS_KB"))
     timings = json.loads((out / "report.json").read_text())["timings_s"]
-    return wall, rss / 1024, timings
+    return wall, main_kb / 1024, child_kb / 1024, timings
 
 
 def command_main(sizes: list[float]) -> None:
@@ -182,11 +186,12 @@ def command_main(sizes: list[float]) -> None:
         folder = Path(tmp)
         for name, path in command_cases(sizes, folder):
             pip, cells = pip_pass_s(path)
-            wall, rss, timings = run_command(path, folder / "out")
+            wall, rss, worker_rss, timings = run_command(path, folder / "out")
             stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
                                                                     key=lambda kv: -kv[1]))
             print(f"{name}: {cells:,} cells; command {wall:.2f} s = {wall / pip:.1f} passes "
-                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB; stages (s): {stages}", flush=True)
+                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB (preview worker {worker_rss:.0f} "
+                  f"MB); stages (s): {stages}", flush=True)
 
 
 def imports_main() -> None:

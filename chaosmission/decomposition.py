@@ -149,6 +149,12 @@ class Decomposition:
         """Per-cell sub-region id, -1 for blocked cells."""
         return self._labels
 
+    def __reduce__(self):
+        """Pickled as its fields: the adjacency and the per-cell labels (tens of megabytes
+        on a large field, for the preview worker) are derived again when unpickled."""
+        return Decomposition, (self.grid, self.subregions, self.portals, self.method,
+                               self.small)
+
     def __post_init__(self) -> None:
         adjacency: dict[int, list[int]] = {r.id: [] for r in self.subregions}
         for a, b in self.portals:
@@ -157,7 +163,7 @@ class Decomposition:
         for ids in adjacency.values():
             ids.sort()
         object.__setattr__(self, "_adjacency", adjacency)
-        labels = np.full(self.grid.shape, -1, dtype=np.int64)
+        labels = np.full(self.grid.shape, -1, dtype=np.int32)
         for r in self.subregions:
             labels[r.j0:r.j1, r.i0:r.i1] = r.id
         object.__setattr__(self, "_labels", labels)
