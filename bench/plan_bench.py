@@ -166,18 +166,38 @@ def pip_pass_s(path: Path) -> tuple[float, int]:
     return time.perf_counter() - start, int(grid.free.size)
 
 
-def run_command(path: Path, out: Path) -> tuple[float, float, float, dict]:
+def _rss_kb(pid: int) -> int:
+    """Resident memory of a process and its children now (0 if it has gone)."""
+    total = 0
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        total += next(int(line.split()[1]) for line in status.splitlines()
+                      if line.startswith("VmRSS:"))
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except (OSError, StopIteration):
+        return total
+    return total + sum(_rss_kb(int(child)) for child in children)
+
+
+def run_command(path: Path, out: Path) -> tuple[float, float, float, float, dict]:
     """Run ``chaosmission plan`` in a fresh process: wall seconds, peak RSS (MB) of the
-    process and of its preview worker, timings."""
+    process, of its preview worker and of both at once (sampled every 10 ms), timings."""
     argv = [sys.executable, "-c", LAUNCHER, "plan", str(path), "--seed", "4",
             "--endurance-min", "60", "--out", str(out)]
     start = time.perf_counter()
-    done = subprocess.run(argv, capture_output=True, text=True, check=True)
+    process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    together = 0
+    while process.poll() is None:
+        together = max(together, _rss_kb(process.pid))
+        time.sleep(0.01)
     wall = time.perf_counter() - start
-    main_kb, child_kb = next(map(int, line.split()[1:]) for line in done.stderr.splitlines()
+    _, stderr = process.communicate()
+    if process.returncode:
+        raise RuntimeError(f"chaosmission plan {path} failed: {stderr.strip()}")
+    main_kb, child_kb = next(map(int, line.split()[1:]) for line in stderr.splitlines()
                              if line.startswith("PEAK_RSS_KB"))
     timings = json.loads((out / "report.json").read_text())["timings_s"]
-    return wall, main_kb / 1024, child_kb / 1024, timings
+    return wall, main_kb / 1024, child_kb / 1024, together / 1024, timings
 
 
 def command_main(sizes: list[float]) -> None:
@@ -186,12 +206,12 @@ def command_main(sizes: list[float]) -> None:
         folder = Path(tmp)
         for name, path in command_cases(sizes, folder):
             pip, cells = pip_pass_s(path)
-            wall, rss, worker_rss, timings = run_command(path, folder / "out")
+            wall, rss, worker_rss, together, timings = run_command(path, folder / "out")
             stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
                                                                     key=lambda kv: -kv[1]))
             print(f"{name}: {cells:,} cells; command {wall:.2f} s = {wall / pip:.1f} passes "
-                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB (preview worker {worker_rss:.0f} "
-                  f"MB); stages (s): {stages}", flush=True)
+                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB, preview worker {worker_rss:.0f} "
+                  f"MB, both at once {together:.0f} MB; stages (s): {stages}", flush=True)
 
 
 def imports_main() -> None:
