@@ -9,6 +9,7 @@ stays far below 0.01 % within 20 km. The pyproj transformers are built once, her
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -16,6 +17,19 @@ import shapely
 from pyproj import CRS, Transformer
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
+
+
+@functools.lru_cache(maxsize=64)
+def _transformers(lon0: float, lat0: float) -> tuple[Transformer, Transformer]:
+    """The frame's projection both ways. Building a transformer pair takes 20-40 ms, and
+    fitting a fence to a vehicle builds frames on the same centre dozens of times."""
+    local = CRS.from_proj4(
+        f"+proj=aeqd +lat_0={lat0!r} +lon_0={lon0!r} +x_0=0 +y_0=0 +ellps=WGS84 +units=m "
+        "+no_defs"
+    )
+    wgs84 = CRS.from_epsg(4326)
+    return (Transformer.from_crs(wgs84, local, always_xy=True),
+            Transformer.from_crs(local, wgs84, always_xy=True))
 
 
 @dataclass(frozen=True)
@@ -28,13 +42,9 @@ class LocalFrame:
     _inverse: Transformer = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        local = CRS.from_proj4(
-            f"+proj=aeqd +lat_0={self.lat0!r} +lon_0={self.lon0!r} +x_0=0 +y_0=0 "
-            "+ellps=WGS84 +units=m +no_defs"
-        )
-        wgs84 = CRS.from_epsg(4326)
-        object.__setattr__(self, "_forward", Transformer.from_crs(wgs84, local, always_xy=True))
-        object.__setattr__(self, "_inverse", Transformer.from_crs(local, wgs84, always_xy=True))
+        forward, inverse = _transformers(self.lon0, self.lat0)
+        object.__setattr__(self, "_forward", forward)
+        object.__setattr__(self, "_inverse", inverse)
 
     def to_local(self, lon: np.ndarray, lat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Project longitudes/latitudes (degrees) to local metres."""
