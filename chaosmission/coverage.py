@@ -208,10 +208,18 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
     chosen = [start]
     current = start
     for _ in range(int(wanted.sum()) - 1):
-        hops = shortest_path(graph, unweighted=True, indices=current)
-        turn = (sign * (angles - angles[current])) % (2 * math.pi)
-        candidates = np.flatnonzero(~visited)
-        best = candidates[np.lexsort((turn[candidates], hops[candidates]))[0]]
+        # Fewest hops first, then the smallest turn, then the lowest id. An unvisited
+        # neighbour is one hop away, the fewest there are, so the search over the whole
+        # graph is only needed when none is left.
+        candidates = np.array([r for r in decomposition.neighbours(current) if not visited[r]],
+                              dtype=np.int64)
+        if len(candidates):
+            hops = np.ones(len(candidates))
+        else:
+            candidates = np.flatnonzero(~visited)
+            hops = shortest_path(graph, unweighted=True, indices=current)[candidates]
+        turn = (sign * (angles[candidates] - angles[current])) % (2 * math.pi)
+        best = candidates[np.lexsort((turn, hops))[0]]
         visited[best] = True
         chosen.append(int(best))
         current = int(best)
