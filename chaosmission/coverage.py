@@ -245,6 +245,8 @@ def _join(graph: csr_matrix, stops: list[int]) -> list[int]:
 def _hop_path(graph: csr_matrix, a: int, b: int) -> list[int]:
     if a == b:
         return [a]
+    if b in graph.indices[graph.indptr[a]:graph.indptr[a + 1]]:
+        return [a, b]  # neighbours: the one shortest path, without a search
     _, pred = shortest_path(graph, unweighted=True, indices=a, return_predecessors=True)
     path = [b]
     while path[-1] != a:
