@@ -36,7 +36,8 @@ from chaosmission.errors import PlanningError
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
 ORDERS = ("cw", "ccw", "random")
-# A policy's open walk offers the move out of a sub-region to this many of the next stops.
+# A policy's open walk offers the move out of a sub-region to this many of the next stops
+# (the completion phase: to this many of the gaps nearest to it).
 ENTRY_STOPS = 5
 START, COVERAGE, TRANSITION, PERIMETER, COMPLETION, ENTRY = 0, 1, 2, 3, 4, 5
 Point = tuple[float, float]
@@ -370,18 +371,31 @@ def _complete(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
               builder: _PathBuilder, policy: CoveragePolicy) -> None:
     """The completion phase: waypoint by waypoint until no stop has gaps left (or the
     policy's goal is met), each one the policy's choice among the current sub-region, if
-    it has gaps, and the next stops of the order (``ENTRY_STOPS`` in all): which gap is
-    filled next depends on the keyed candidates too, not only where in it."""
-    remaining = list(stops)
-    while remaining and not policy.done():
+    it has gaps, and the stops nearest to the current point (``ENTRY_STOPS`` in all, ties
+    in the order of ``stops``): which gap is filled next depends on the keyed candidates
+    too, not only where in it.
+
+    Nearest, not the next ones of the order: the order is fixed when the phase starts,
+    and once the legs have filled gaps out of turn its next stops lie far behind or
+    ahead (on missions/large the nearest of them was 107 m away, median, when some gap
+    lay within 26 m), so every change of gap cost a long leg: 99 % coverage at 3.8-3.9
+    A/w instead of 3.0-3.1."""
+    remaining = np.array(stops, dtype=np.int64)
+    rects = [decomposition.subregions[r].rect for r in stops]
+    bounds = np.array([(r.u0, r.v0, r.u1, r.v1) for r in rects], float).reshape(-1, 4)
+    while len(remaining) and not policy.done():
         here = builder.region
-        head = [here] if here in remaining else []
-        head += [r for r in remaining[:ENTRY_STOPS + 1] if r != here][:ENTRY_STOPS - len(head)]
-        filled = [r for r in head if not policy.has_gaps(decomposition.subregions[r].rect)]
+        u, v = builder.last
+        away = np.hypot(np.maximum(np.maximum(bounds[:, 0] - u, u - bounds[:, 2]), 0.0),
+                        np.maximum(np.maximum(bounds[:, 1] - v, v - bounds[:, 3]), 0.0))
+        away[remaining == here] = -1.0  # the current sub-region first, if it has gaps
+        nearest = remaining[np.argsort(away, kind="stable")[:ENTRY_STOPS]].tolist()
+        filled = [r for r in nearest if not policy.has_gaps(decomposition.subregions[r].rect)]
         if filled:  # covered by legs flown since: nothing left to aim at there
-            remaining = [r for r in remaining if r not in filled]
+            keep = ~np.isin(remaining, filled)
+            remaining, bounds = remaining[keep], bounds[keep]
             continue
-        _enter(decomposition, graph, head, builder, policy, -1, COMPLETION)
+        _enter(decomposition, graph, nearest, builder, policy, -1, COMPLETION)
 
 
 def _enter(decomposition: Decomposition, graph: csr_matrix, offered: list[int],

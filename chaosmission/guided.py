@@ -66,9 +66,9 @@ safety zones and transitions of at most two steps:
   through the slivers between, whose hops an observer could foresee, and no order it can
   read off the connected-path. Where no candidate's leg is free, the move takes one paper
   transition towards the first of those stops and tries again from there. The
-  completion phase moves the same way, waypoint by waypoint, among the sub-regions it
-  has left to fill, the gap chosen by the rule (the stop is not drawn there: keyed
-  stops made the completion wander).
+  completion phase moves the same way, waypoint by waypoint, among the ``ENTRY_STOPS``
+  sub-regions with gaps left nearest to it, the gap chosen by the rule (the stop is not
+  drawn there: keyed stops made the completion wander).
   Transitions use the same keyed candidates (``TRANSITION_DRAWS`` draws, steered like the
   rest) mapped anywhere onto the safety zone and then onto the landing part of the
   target: any point of those rectangles is safe (see :mod:`chaosmission.transitions`), so

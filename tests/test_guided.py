@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import shapely
@@ -317,6 +319,36 @@ def test_the_completion_snaps_to_uncovered_cells_of_the_offered_subregions(monke
     assert policy.raster.fraction == 1.0 and landed == {0, 1}
     assert all(d.snap and d.pooled == COMPLETION_DRAWS * len(d.targets)
                and d.margin == 0.0 for d in drawn)
+
+
+def test_the_completion_offers_the_gaps_nearest_to_the_drone(monkeypatch):
+    """Each completion waypoint is chosen among the current sub-region, if it has gaps, and
+    the other sub-regions with gaps nearest to the current point: not the next ones of an
+    order fixed when the phase starts, which lie far away once legs have filled gaps out
+    of turn (missions/large reached 99 % at 3.9 A/w instead of 3.1)."""
+    import chaosmission.coverage as coverage
+
+    offers = []
+    original = coverage._enter
+
+    def spy(decomposition, graph, offered, builder, policy, loop, kind):
+        if kind == COMPLETION:
+            u, v = builder.last
+            away = {r: math.hypot(max(t.u0 - u, 0.0, u - t.u1), max(t.v0 - v, 0.0, v - t.v1))
+                    for r in policy.unfinished(decomposition)
+                    for t in [decomposition.subregions[r].rect]}
+            offers.append((list(offered), builder.region, away))
+        return original(decomposition, graph, offered, builder, policy, loop, kind)
+
+    monkeypatch.setattr(coverage, "_enter", spy)
+    plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.99, swath_m=10.0))
+    assert len(offers) > 20
+    for offered, here, away in offers:
+        assert len(offered) == min(coverage.ENTRY_STOPS, len(away)) and set(offered) <= set(away)
+        assert (offered[0] == here) == (here in away)
+        others = [r for r in offered if r != here]
+        left_out = [d for r, d in away.items() if r not in offered]
+        assert max(away[r] for r in others) <= min(left_out, default=math.inf)
 
 
 @settings(max_examples=25, deadline=None)
