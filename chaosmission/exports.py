@@ -35,6 +35,7 @@ from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from chaosmission.atomic import atomic_write_bytes
+from chaosmission.coverage import CoveragePath
 from chaosmission.errors import PlanningError, SafetyViolation
 from chaosmission.fence import (
     fence_item_count,
@@ -346,7 +347,7 @@ class Exporter:
         self.settings, self.limits, self.fence_fit = settings, limits, fence_fit
         self.formats = formats
         self.timings_s: dict[str, float] = {}
-        self._patrol: tuple[Plan, Patrol] | None = None
+        self._patrol: tuple[CoveragePath, Patrol] | None = None
         self._fence_and_rally: tuple[Plan, FenceAndRally] | None = None
         self._preview_worker: PreviewWorker | None = None
 
@@ -371,10 +372,11 @@ class Exporter:
                 self._preview_worker = None
 
     def patrol(self, plan: Plan) -> Patrol:
-        """The plan's sorties, computed on first use (and gated, leg by leg)."""
-        if self._patrol is None or self._patrol[0] is not plan:
+        """The plan's sorties, computed on first use (and gated, leg by leg); the plan with
+        its predictability score added has the same path, and the same sorties."""
+        if self._patrol is None or self._patrol[0] is not plan.path:
             start = time.perf_counter()
-            self._patrol = (plan, plan_sorties(plan, self.limits, self.settings))
+            self._patrol = (plan.path, plan_sorties(plan, self.limits, self.settings))
             self.timings_s["sorties"] = time.perf_counter() - start
         return self._patrol[1]
 
@@ -418,10 +420,11 @@ class Exporter:
                 write_sortie_geojson(bundle, stem.with_suffix(".geojson"), sortie.index,
                                      sortie.length_m, sortie.flight_time_s)
 
-    def send_preview(self, plan: Plan, folder: Path) -> None:
-        """Hand the plan and its patrol to the preview worker, if there is one, so that it
-        renders while the sorties are written."""
-        if self._preview_worker is not None:
+    def send_preview(self, plan: Plan, folder: Path | None = None) -> None:
+        """Hand the plan and its patrol to the preview worker, if there is one and it has
+        none yet, so that it renders while the rest is computed and written: as soon as
+        the path is measured (``plan_field``'s ``on_path``), else as the first writer."""
+        if self._preview_worker is not None and not self._preview_worker.submitted:
             self._preview_worker.submit(plan, self.patrol(plan))
 
     def write_preview(self, plan: Plan, folder: Path) -> None:

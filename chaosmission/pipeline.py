@@ -201,11 +201,15 @@ def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
 
 
 def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None,
-               original: Field | None = None) -> Plan:
+               original: Field | None = None,
+               on_path: Callable[[Plan], None] | None = None) -> Plan:
     """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`.
 
     ``original`` is the user's field when ``source`` is its simplified (fence-fitted)
-    version: every leg is then checked against both.
+    version: every leg is then checked against both. ``on_path`` is called with the plan
+    once its path is gated and measured, before the predictability score is computed
+    (that plan has none; the plan returned is the same with the score): the command starts
+    the preview then, so that the picture renders while the score is computed.
     """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}
@@ -245,11 +249,15 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
                                                          settings.flight_model))
     lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
-    score = None if record is None else _timed(timings, "predictability", lambda: replace(
+    plan = Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
+                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces, None)
+    if on_path is not None:
+        on_path(plan)
+    if record is None:
+        return plan
+    return replace(plan, predictability=_timed(timings, "predictability", lambda: replace(
         pooled_score([record], [settings.flight_model.leg_times(path.uv)]),
-        corridor_share=corridor_share(parts, settings.swath_m)))
-    return Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
-                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces, score)
+        corridor_share=corridor_share(parts, settings.swath_m))))
 
 
 def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None

@@ -52,6 +52,11 @@ class PreviewWorker:
         theirs.close()
         return cls(process, ours)
 
+    @property
+    def submitted(self) -> bool:
+        """Whether the plan has been handed over."""
+        return self._submitted
+
     def submit(self, plan: Plan, patrol: Patrol) -> None:
         """Hand over the plan and its patrol; the worker starts rendering. A worker that
         is gone is reported by :meth:`result`, where the command waits for the picture."""

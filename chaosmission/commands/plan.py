@@ -184,7 +184,8 @@ def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
         args.field, getattr(args, "max_fence_items", None), settings)
     exporter = exporter_from(args, fit)  # refuses bad mission options first
     with exporter.preview_in_background():
-        plan = plan_field(fitted, settings, original=None if fitted is given else given)
+        plan = plan_field(fitted, settings, original=None if fitted is given else given,
+                          on_path=exporter.send_preview)
         plan.timings_s.update(timings)
         return plan, write_plan_folder(plan, out_dir, [write_core, *exporter.writers()])
 
