@@ -27,9 +27,8 @@ from collections import defaultdict
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import find_objects, label
 
-from chaosmission.grid import Grid
+from chaosmission.grid import Grid, piece_windows, row_runs
 
 PAPER_DIRECTIONS = ("top_bottom", "bottom_top", "left_right", "right_left")
 
@@ -170,15 +169,6 @@ class Decomposition:
 
 
 Box = tuple[int, int, int, int]  # (i0, j0, i1, j1) in cells, ends exclusive
-
-
-def row_runs(free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Maximal runs of free cells per row: (row, first column, end column), row-major."""
-    padded = np.pad(free.astype(np.int8), ((0, 0), (1, 1)))
-    step = np.diff(padded, axis=1)
-    rows, starts = np.nonzero(step == 1)
-    _, ends = np.nonzero(step == -1)
-    return rows, starts, ends
 
 
 def chain_equal_runs(free: np.ndarray) -> list[Box]:
@@ -345,9 +335,9 @@ def largest_first(free: np.ndarray, min_cells: int, max_block: int | None = None
 
 def _search_pieces(rest: np.ndarray, min_cells: int, max_block: int) -> list[Box]:
     """largest_first on each connected piece of ``rest`` (cropped), in grid coordinates."""
-    pieces, count = label(rest)
+    pieces, windows = piece_windows(rest)
     boxes: list[Box] = []
-    for k, window in enumerate(find_objects(pieces), start=1):
+    for k, window in enumerate(windows, start=1):
         rows, cols = window
         sub = pieces[window] == k
         boxes += [(i0 + cols.start, j0 + rows.start, i1 + cols.start, j1 + rows.start)

@@ -173,6 +173,72 @@ def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
     return np.cumsum(marks[:, :cols], axis=1) == 0
 
 
+def row_runs(free: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Maximal runs of free cells per row: (row, first column, end column), row-major."""
+    padded = np.pad(free.astype(np.int8), ((0, 0), (1, 1)))
+    step = np.diff(padded, axis=1)
+    rows, starts = np.nonzero(step == 1)
+    _, ends = np.nonzero(step == -1)
+    return rows, starts, ends
+
+
+def label_pieces(mask: np.ndarray) -> tuple[np.ndarray, int]:
+    """The 4-connected pieces of ``mask``: a label per cell (0 outside; 1, 2, ... in the
+    row-major order of each piece's first cell) and their number, as ``scipy.ndimage.label``
+    gives them. Built on the row runs, two of which in consecutive rows join when they share
+    a column, so the work is in the runs, not the cells, and scipy.ndimage (a tenth of a
+    second to import) is not needed."""
+    labels, count, _ = _pieces(mask)
+    return labels, count
+
+
+def piece_windows(mask: np.ndarray) -> tuple[np.ndarray, list[tuple[slice, slice]]]:
+    """:func:`label_pieces`' labels and each piece's bounding (rows, columns) slices, as
+    ``scipy.ndimage.find_objects`` gives them."""
+    labels, _, (rows, starts, ends, run_label) = _pieces(mask)
+    if not len(rows):
+        return labels, []
+    order = np.argsort(run_label, kind="stable")
+    heads = np.flatnonzero(np.diff(run_label[order], prepend=0))
+    bounds = [np.minimum.reduceat(rows[order], heads), np.maximum.reduceat(rows[order], heads),
+              np.minimum.reduceat(starts[order], heads), np.maximum.reduceat(ends[order], heads)]
+    return labels, [(slice(int(j0), int(j1) + 1), slice(int(i0), int(i1)))
+                    for j0, j1, i0, i1 in zip(*bounds, strict=True)]
+
+
+def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
+    """Labels, their number, and the row runs with each run's label."""
+    # Imported here: only planning labels pieces, and plan-less commands start faster.
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    labels = np.zeros(mask.shape, dtype=np.int32)
+    rows, starts, ends = row_runs(mask)
+    if not len(rows):
+        return labels, 0, (rows, starts, ends, rows)
+    width = mask.shape[1] + 1
+    # The runs of the row above that overlap each run form one index range [lo, hi).
+    lo = np.searchsorted(rows * width + ends, (rows - 1) * width + starts, side="right")
+    hi = np.searchsorted(rows * width + starts, (rows - 1) * width + ends, side="left")
+    count = np.maximum(hi - lo, 0)
+    below = np.repeat(np.arange(len(rows)), count)
+    above = np.arange(count.sum()) + np.repeat(lo - (np.cumsum(count) - count), count)
+    graph = csr_matrix((np.ones(len(below)), (below, above)), shape=(len(rows),) * 2)
+    pieces, piece = connected_components(graph, directed=False)
+    # Number the pieces by their first run, which holds their first cell in row-major order.
+    first_run = np.full(pieces, len(rows))
+    np.minimum.at(first_run, piece, np.arange(len(rows)))
+    rank = np.empty_like(first_run)
+    rank[np.argsort(first_run)] = np.arange(pieces)
+    run_label = (rank[piece] + 1).astype(np.int32)
+    # Painted as steps: + label where a run starts, - where it ends, summed along the rows.
+    steps = np.zeros(mask.size + 1, dtype=np.int32)
+    np.add.at(steps, rows * mask.shape[1] + starts, run_label)
+    np.add.at(steps, rows * mask.shape[1] + ends, -run_label)
+    np.cumsum(steps[:-1], out=labels.reshape(-1))
+    return labels, pieces, (rows, starts, ends, run_label)
+
+
 # Unreachable pockets of free cells (cut off from the rest by the margins) are dropped when
 # together they hold at most this share of the free area; a field split into larger parts
 # is refused (coverage.check_connected), since no safe flight joins them.
@@ -195,9 +261,7 @@ def reachable(grid: Grid, max_share: float = MAX_UNREACHABLE_SHARE) -> Reachable
     no-fly zone's corner; a drone cannot reach them safely, and refusing the whole field
     for them helps nobody. Larger parts are kept, for the planner to refuse by name.
     """
-    from scipy.ndimage import label  # the planner loads scipy anyway; plan-less commands not
-
-    labels, count = label(grid.free)
+    labels, count = label_pieces(grid.free)
     if count <= 1:
         return Reachable(grid, 0.0, 0)
     sizes = np.bincount(labels.ravel())[1:]

@@ -17,11 +17,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import label
 
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.flight_model import FlightModel
-from chaosmission.grid import Grid
+from chaosmission.grid import Grid, label_pieces
 from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
 
@@ -251,7 +250,7 @@ def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, model: FlightModel,
     when the caller has it already."""
     uv = np.asarray(uv, float)
     first = first_cover_leg(grid, uv, swath_m) if first is None else first
-    gap_labels, count = label(grid.free & (first < 0))
+    gap_labels, count = label_pieces(grid.free & (first < 0))
     largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
     cum = cumulative_length(uv)
     mean, worst, revisited = _revisits(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)

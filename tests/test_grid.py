@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import shapely
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from chaosmission.errors import PlanningError
-from chaosmission.grid import auto_grid_angle, free_region, rasterize
+from chaosmission.grid import (
+    auto_grid_angle,
+    free_region,
+    label_pieces,
+    piece_windows,
+    rasterize,
+)
 from chaosmission.projection import LocalField
 from tests.conftest import PAPER_FRAME, random_fields, rotated_rectangle
 
@@ -106,3 +113,19 @@ def test_a_pocket_the_margins_cut_off_is_left_out_and_said_so_but_a_split_field_
                         (shapely.box(95, -10, 105, 110),), (20.0, 20.0))
     with pytest.raises(PlanningError, match="falls apart into 2 disconnected pieces"):
         plan_field(halves, PlanSettings(seed=1, n1=50))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 24), st.integers(1, 24), st.floats(0.0, 1.0), st.integers(0, 2**32 - 1))
+def test_pieces_are_numbered_and_bounded_as_scipy_ndimage_does(rows, cols, share, seed):
+    """The 4-connected pieces of a mask, labelled in the row-major order of their first cell
+    with their bounding slices: what the decomposition and the metrics took from
+    scipy.ndimage before, cell for cell."""
+    from scipy.ndimage import find_objects, label
+
+    mask = np.random.default_rng(seed).random((rows, cols)) < share
+    want, count = label(mask)
+    labels, pieces = label_pieces(mask)
+    same, windows = piece_windows(mask)
+    assert pieces == count and np.array_equal(labels, want) and np.array_equal(same, want)
+    assert windows == find_objects(want)
