@@ -484,14 +484,17 @@ class GuidedPolicy:
         """``rates`` of the legs from ``start``, with the score of a leg an entry may not
         fly (one that leaves the free region, see ``Draw.targets``) set to -1, below every
         leg it may."""
-        score, per_metre = self.rates(start, points)
-        if draw.targets:
-            starts = np.broadcast_to(np.asarray(start, float), points.shape)
-            free = free_legs(self._free_region, starts, points)
-            # A leg inside one rectangle is free: rectangles are convex.
-            inside = np.array([t.contains(*start) for t in draw.targets])
-            free |= inside[self._blocks(draw, len(points))]
-            score, per_metre = np.where(free, score, -1.0), np.where(free, per_metre, -1.0)
+        if not draw.targets:
+            return self.rates(start, points)
+        starts = np.broadcast_to(np.asarray(start, float), points.shape)
+        free = free_legs(self._free_region, starts, points)
+        # A leg inside one rectangle is free: rectangles are convex.
+        inside = np.array([t.contains(*start) for t in draw.targets])
+        free |= inside[self._blocks(draw, len(points))]
+        # Each leg's rates are its own, so only the legs that may be flown are rated.
+        score, per_metre = np.full(len(points), -1.0), np.full(len(points), -1.0)
+        if free.any():
+            score[free], per_metre[free] = self.rates(start, points[free])
         return score, per_metre
 
     def rates(self, start: Point, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
