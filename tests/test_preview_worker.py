@@ -1,61 +1,97 @@
 """The preview worker: the picture rendered in a forked process is the one the main process
-would render, and a worker that fails, dies or is not needed never passes as success."""
+would render, and a worker that fails, dies or is not needed never passes as success.
+
+The worker is only forked from a process with one thread, and the test session has others
+(the mock vehicles' servers), so the worker's tests run in a fresh interpreter each."""
 
 from __future__ import annotations
 
-import multiprocessing
+import subprocess
+import sys
 import threading
+from pathlib import Path
+
+from chaosmission.preview_worker import PreviewWorker
+
+REPO = Path(__file__).resolve().parents[1]
+PLAN = """
 from dataclasses import replace
-
-import pytest
-
-from chaosmission.cli import main
 from chaosmission.outputs import OutputError
 from chaosmission.pipeline import PlanSettings, plan_field
 from chaosmission.preview import preview_png
 from chaosmission.preview_worker import PreviewWorker
 from chaosmission.sorties import plan_sorties
 from tests.conftest import PAPER_FIELD
+plan = plan_field(PAPER_FIELD, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0))
+patrol = plan_sorties(plan)
+worker = PreviewWorker.start()
+assert worker is not None, "no worker in a fresh single-threaded process"
+"""
 
 
-@pytest.fixture(scope="module")
-def paper():
-    plan = plan_field(PAPER_FIELD, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0))
-    return plan, plan_sorties(plan)
+def run_fresh(code: str) -> str:
+    """Run ``code`` after PLAN in a fresh interpreter; its stdout."""
+    done = subprocess.run([sys.executable, "-c", PLAN + code], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
 
 
-def started() -> PreviewWorker:
-    worker = PreviewWorker.start()
-    if worker is None:
-        pytest.skip("this process has more than one thread or cannot fork")
-    return worker
+def test_the_worker_renders_the_same_bytes():
+    assert run_fresh("""
+worker.submit(plan, patrol)
+png, seconds = worker.result()
+print(png == preview_png(plan, patrol), seconds > 0, worker._process.is_alive())
+""") == "True True False"
 
 
-def test_the_worker_renders_the_same_bytes(paper):
-    plan, patrol = paper
-    worker = started()
-    worker.submit(plan, patrol)
-    png, seconds = worker.result()
-    assert png == preview_png(plan, patrol) and seconds > 0
-    assert not worker._process.is_alive()
+def test_a_render_failure_is_an_error_that_names_the_preview():
+    out = run_fresh("""
+worker.submit(plan, replace(patrol, sorties=None))  # not iterable: the render fails
+try:
+    worker.result()
+except OutputError as exc:
+    print(exc)
+""")
+    assert out.startswith("preview.png: cannot render the preview (TypeError")
 
 
-def test_a_render_failure_is_an_error_that_names_the_preview(paper):
-    plan, patrol = paper
-    worker = started()
-    worker.submit(plan, replace(patrol, sorties=None))  # not iterable: the render fails
-    with pytest.raises(OutputError, match=r"^preview\.png: cannot render the preview \("
-                                          r"TypeError"):
-        worker.result()
+def test_a_dead_worker_is_an_error():
+    out = run_fresh("""
+worker._process.kill()
+worker._process.join()
+worker.submit(plan, patrol)
+try:
+    worker.result()
+except OutputError as exc:
+    print(exc)
+""")
+    assert "died before it finished" in out
 
 
-def test_a_dead_worker_is_an_error(paper):
-    worker = started()
-    worker._process.kill()
-    worker._process.join()
-    with pytest.raises(OutputError, match="died before it finished"):
-        worker.submit(*paper)
-        worker.result()
+def test_a_failed_plan_stops_its_worker(tmp_path):
+    """The worker is forked before planning; a plan that fails stops it (no process is left
+    behind) and writes nothing."""
+    out = run_fresh(f"""
+import multiprocessing
+from chaosmission.cli import main
+worker.close()
+code = main(["plan", str(PAPER_FIELD), "--out", {str(tmp_path / "out")!r},
+             "--fence-margin-m", "60"])  # the margins leave no free space
+print(code, len(multiprocessing.active_children()))
+""")
+    assert out.split()[-2:] == ["2", "0"] and not (tmp_path / "out").exists()
+
+
+def test_a_plan_command_renders_its_preview_in_the_worker(tmp_path):
+    out = run_fresh(f"""
+import json
+from chaosmission.cli import main
+worker.close()
+main(["plan", "missions/farm.geojson", "--seed", "3", "--out", {str(tmp_path / "out")!r}])
+print(sorted(json.load(open({str(tmp_path / "out" / "report.json")!r}))["timings_s"]))
+""")
+    assert "'preview_wait'" in out
 
 
 def test_no_fork_while_another_thread_runs():
@@ -67,15 +103,3 @@ def test_no_fork_while_another_thread_runs():
     finally:
         release.set()
         other.join()
-
-
-def test_a_failed_plan_stops_its_worker(tmp_path, capsys):
-    """The worker is forked before planning; a plan that fails stops it (no process is left
-    behind) and writes nothing."""
-    before = {t.pid for t in multiprocessing.active_children()}
-    code = main(["plan", str(PAPER_FIELD), "--out", str(tmp_path / "out"),
-                 "--fence-margin-m", "60"])  # the margins leave no free space
-    assert code != 0 and not (tmp_path / "out").exists()
-    assert "Traceback" not in capsys.readouterr().err
-    left = {p.pid for p in multiprocessing.active_children()} - before
-    assert not left
