@@ -13,6 +13,8 @@ import numpy as np
 
 from chaosmission.grid import Grid
 
+FLAT_RISE_M = 1e-200
+
 
 def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -69,9 +71,11 @@ def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
     """
     d = q - p
     length = np.hypot(d[:, 0], d[:, 1])
-    sloped = d[:, 1] != 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        per_v = np.where(sloped, 1.0 / d[:, 1], 0.0)
+    # A leg rising less than FLAT_RISE_M is flat: its tangent parameter would overflow
+    # (1 / dy of a subnormal rise is infinite), and its extremes are its ends anyway.
+    sloped = np.abs(d[:, 1]) > FLAT_RISE_M
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        per_v = np.where(sloped, 1.0 / np.where(sloped, d[:, 1], 1.0), 0.0)
         tangent = np.where(length > 0, radius * d[:, 0] / length, 0.0) * np.abs(per_v)
     leftward = d[:, 0] < 0
     at_left = np.where(sloped, -tangent - p[:, 1] * per_v, np.where(leftward, 1.0, 0.0))
@@ -84,7 +88,7 @@ def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
     ends = []
     for at, side in ((at_left, -1.0), (at_right, 1.0)):
         t = v * per_v + np.repeat(at, count)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             end = (across + side * band) / dy + px
         near = np.flatnonzero((t <= 0.0) | (t >= 1.0))
         centre = np.where((t[near] >= 1.0)[:, None], q[leg[near]], p[leg[near]])

@@ -18,11 +18,22 @@ from tests.conftest import PAPER_FRAME
 FIELD = LocalField(PAPER_FRAME, shapely.box(0, 0, 60, 40), (shapely.box(20, 10, 30, 30),), None)
 
 
-def brute_force(grid, uv, swath):
+def path_distance(grid, uv) -> np.ndarray:
+    """Distance from every cell centre to the polyline, leg by leg with the clamped
+    projection (shapely's distance to a line whose legs are a subnormal length long is nan,
+    which hypothesis found)."""
     cu, cv = grid.cell_centres()
-    line = shapely.LineString(uv)
-    dist = shapely.distance(shapely.points(cu.ravel(), cv.ravel()), line).reshape(cu.shape)
-    return (dist <= swath / 2) & grid.free
+    best = np.full(cu.shape, np.inf)
+    for (px, py), (qx, qy) in zip(uv[:-1], uv[1:], strict=True):
+        dx, dy = qx - px, qy - py
+        length2 = dx * dx + dy * dy
+        t = 0.0 if length2 == 0 else np.clip(((cu - px) * dx + (cv - py) * dy) / length2, 0, 1)
+        best = np.minimum(best, np.hypot(px + t * dx - cu, py + t * dy - cv))
+    return best
+
+
+def brute_force(grid, uv, swath):
+    return (path_distance(grid, uv) <= swath / 2) & grid.free
 
 
 @settings(max_examples=30, deadline=None)
@@ -34,11 +45,15 @@ def test_coverage_matches_brute_force_distance(points, swath):
     got = covered_cells(grid, uv, swath)
     want = brute_force(grid, uv, swath)
     # Cells within a millimetre of the swath's edge may go either way.
-    cu, cv = grid.cell_centres()
-    dist = shapely.distance(shapely.points(cu.ravel(), cv.ravel()),
-                            shapely.LineString(uv)).reshape(cu.shape)
-    edge = np.abs(dist - swath / 2) < 1.1e-3
+    edge = np.abs(path_distance(grid, uv) - swath / 2) < 1.1e-3
     assert np.array_equal(got & ~edge, want & ~edge)
+
+
+def test_a_leg_a_subnormal_length_long_covers_the_disc_round_its_point():
+    grid = rasterize(FIELD, 1.0, 0.0, 0.0, 0.0)
+    uv = np.array([(0.0, 0.0), (0.0, 5e-324)])
+    assert np.array_equal(covered_cells(grid, uv, 2.0), brute_force(grid, uv, 2.0))
+    assert covered_cells(grid, uv, 2.0).sum() == 1  # the centre (0.5, 0.5), 0.71 m away
 
 
 def test_lawnmower_path_has_ratio_near_one_and_full_coverage():

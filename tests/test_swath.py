@@ -50,3 +50,11 @@ def test_a_leg_at_three_four_five_reaches_the_tangent_cell():
                                   np.array([q], float) + 0.5, 5.0)
     cells = set(zip(col.tolist(), row.tolist(), strict=True))
     assert (5 + 3 + 4, 5 + 4 - 3) in cells and (5 + 3 + 5, 5 + 4 - 3) not in cells
+
+
+def test_a_leg_rising_by_a_subnormal_amount_is_a_point_not_a_box():
+    """A rise of 5e-324 m (hypothesis found it) made the tangent parameter infinite, and the
+    band's formula then covered the square round the point instead of its disc."""
+    leg, row, col = capsule_cells(GRID, np.array([[0.5, 0.5]]), np.array([[0.5, 0.5 + 5e-324]]),
+                                  1.0)
+    assert set(zip(col.tolist(), row.tolist(), strict=True)) == {(0, 0), (1, 0), (0, 1)}
