@@ -3,8 +3,9 @@
 Importing matplotlib (about 0.4 s) and rendering the picture (0.4-1 s) are a third to a half
 of a small field's whole ``plan`` command, and neither needs anything from the planner until
 the patrol exists. So the command forks a worker before it plans: the worker imports
-matplotlib while the planner works, waits for the plan and its patrol, renders the PNG into
-memory and sends the bytes back; the main process writes them into the plan folder's
+matplotlib while the planner works, waits for the plan and its patrol (handed over in a
+temporary file, so that the command never waits for the worker to read them), renders the PNG
+into memory and sends the bytes back; the main process writes them into the plan folder's
 staging directory with every other file, so the worker never touches the output and a
 failure anywhere still leaves no partial folder. The picture is the same bytes either way.
 
@@ -16,9 +17,14 @@ no fork (Windows, macOS's default), the preview is rendered in the main process,
 from __future__ import annotations
 
 import multiprocessing
+import os
+import pickle
+import signal
+import tempfile
 import threading
 import time
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from chaosmission.outputs import OutputError
@@ -38,17 +44,22 @@ class PreviewWorker:
     def __init__(self, process: multiprocessing.process.BaseProcess, conn: Connection) -> None:
         self._process, self._conn = process, conn
         self._submitted = self._lost = False
+        self._handover: Path | None = None
 
     @classmethod
     def start(cls) -> PreviewWorker | None:
-        """Fork the worker, or None where forking is not safe or not available."""
+        """Fork the worker, or None where forking is not safe, not available or fails (the
+        preview is then rendered inline)."""
         if threading.active_count() > 1 or "fork" not in multiprocessing.get_all_start_methods():
             return None
         context = multiprocessing.get_context("fork")
-        ours, theirs = context.Pipe()
-        process = context.Process(target=_serve, args=(theirs,), daemon=True,
-                                  name="chaosmission-preview")
-        process.start()
+        try:
+            ours, theirs = context.Pipe()
+            process = context.Process(target=_serve, args=(theirs,), daemon=True,
+                                      name="chaosmission-preview")
+            process.start()
+        except OSError:  # out of processes or memory
+            return None
         theirs.close()
         return cls(process, ours)
 
@@ -58,11 +69,17 @@ class PreviewWorker:
         return self._submitted
 
     def submit(self, plan: Plan, patrol: Patrol) -> None:
-        """Hand over the plan and its patrol; the worker starts rendering. A worker that
-        is gone is reported by :meth:`result`, where the command waits for the picture."""
+        """Hand over the plan and its patrol; the worker starts rendering once it has
+        imported matplotlib. They go through a temporary file and only its name through the
+        pipe, so handing them over never waits for the worker (a pipe holds 64 KiB; a plan
+        is megabytes). A worker that is gone is reported by :meth:`result`."""
         self._submitted = True
         try:
-            self._conn.send((plan, patrol))
+            fd, name = tempfile.mkstemp(prefix="chaosmission-preview-", suffix=".pickle")
+            self._handover = Path(name)
+            with os.fdopen(fd, "wb") as handover:
+                pickle.dump((plan, patrol), handover, protocol=pickle.HIGHEST_PROTOCOL)
+            self._conn.send(name)
         except OSError:
             self._lost = True
 
@@ -90,23 +107,38 @@ class PreviewWorker:
         return payload, seconds
 
     def close(self) -> None:
-        """Stop the worker if it still runs (also when the command failed before)."""
+        """Stop the worker if it still runs (also when the command failed before), and
+        remove the hand-over file if the worker did not."""
         self._conn.close()
         if self._process.is_alive():
             self._process.terminate()
         self._process.join(timeout=5.0)
+        if self._process.is_alive():  # stopped, not dead: SIGTERM waits
+            self._process.kill()
+            self._process.join()
+        if self._handover is not None:
+            self._handover.unlink(missing_ok=True)
 
 
 def _serve(conn: Connection) -> None:
-    """The worker: import matplotlib now, render when the plan arrives."""
-    from chaosmission.preview import preview_png
-
+    """The worker: import matplotlib now, render when the plan arrives, and send back the
+    PNG or the one-line reason it could not."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to report
     try:
-        plan, patrol = conn.recv()
-    except EOFError:  # the command failed before it had a plan
+        from chaosmission.preview import preview_png
+    except Exception as exc:  # noqa: BLE001 - reported once the command asks
+        preview_png, failure = None, exc
+    try:
+        name = conn.recv()
+    except (EOFError, OSError):  # the command failed before it had a plan
         return
     start = time.perf_counter()
     try:
+        with open(name, "rb") as handover:
+            plan, patrol = pickle.load(handover)
+        os.unlink(name)
+        if preview_png is None:
+            raise failure
         png = preview_png(plan, patrol)
     except Exception as exc:  # noqa: BLE001 - sent back and raised there as one line
         conn.send(("error", f"{type(exc).__name__}: {exc}", 0.0))

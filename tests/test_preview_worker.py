@@ -69,6 +69,22 @@ except OutputError as exc:
     assert "died before it finished" in out
 
 
+def test_handing_over_never_waits_for_the_worker():
+    """A worker that does not read (stopped here) neither blocks the hand-over nor
+    survives close(), and its hand-over file is removed."""
+    out = run_fresh("""
+import os, signal, time
+os.kill(worker._process.pid, signal.SIGSTOP)
+start = time.perf_counter()
+worker.submit(plan, patrol)
+waited = time.perf_counter() - start
+handover = worker._handover
+worker.close()
+print(waited < 1.0, worker._process.is_alive(), handover.exists())
+""")
+    assert out == "True False False"
+
+
 def test_a_failed_plan_stops_its_worker(tmp_path):
     """The worker is forked before planning; a plan that fails stops it (no process is left
     behind) and writes nothing."""
