@@ -271,7 +271,7 @@ class CoverageRaster:
 
     Beside the mask it keeps running counts of uncovered cells along each grid row, so
     that a candidate leg's new cells are a difference of two counts per row its swath
-    crosses (:func:`~chaosmission.swath.capsule_runs`) instead of a look-up per cell: the
+    crosses (:func:`~chaosmission.swath.capsule_spans`) instead of a look-up per cell: the
     observer's guess scores dozens of legs per waypoint. The counts restart every
     ``COUNT_TILE`` columns (with each row's tile totals summed apart), so that flying a
     leg recounts only the tiles it touched, not whole rows of a wide field.

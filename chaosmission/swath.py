@@ -14,6 +14,10 @@ import numpy as np
 from chaosmission.grid import Grid
 
 FLAT_RISE_M = 1e-200
+# Row ends this close to a cell centre (in cells), and tangent parameters this uncertain,
+# are settled by uniting the three pieces (see capsule_spans).
+CENTRE_TOLERANCE = 1e-9
+PIECE_TOLERANCE = 1e-7
 
 
 def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
@@ -45,10 +49,37 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     row = np.arange(count.sum()) + np.repeat(j0 - (np.cumsum(count) - count), count)
     v = grid.origin_v + (row + 0.5) * r
     u_lo, u_hi = _row_ends(p, q, radius, leg, count, v)
+    # Where a row end lies at a cell centre, or the leg's piece choice is not reliable, the
+    # ends come from all three pieces united, as they did before the choice: ties at exactly
+    # the radius then fall the same way, and a nearly flat leg is exact.
+    unsure = (_at_centre(u_lo, grid.origin_u, r) | _at_centre(u_hi, grid.origin_u, r)
+              | _unsure_legs(p, q, radius, grid)[leg])
+    if unsure.any():
+        u_lo[unsure], u_hi[unsure] = _united_ends(p[leg[unsure]], q[leg[unsure]], v[unsure],
+                                                  radius)
     first = np.ceil(np.clip((u_lo - grid.origin_u) / r - 0.5, -1, cols)).astype(np.int64)
     end = np.floor(np.clip((u_hi - grid.origin_u) / r - 0.5, -2, cols)).astype(np.int64) + 1
     first = np.clip(first, 0, cols)
     return leg, row, first, np.clip(end, first, cols)
+
+
+def _at_centre(u: np.ndarray, origin: float, resolution: float) -> np.ndarray:
+    """Whether each u lies within ``CENTRE_TOLERANCE`` cells of a cell centre (where an
+    end's last bits decide whether that cell is in)."""
+    with np.errstate(invalid="ignore"):
+        x = (u - origin) / resolution - 0.5
+        return np.abs(x - np.round(x)) < CENTRE_TOLERANCE
+
+
+def _unsure_legs(p: np.ndarray, q: np.ndarray, radius: float, grid: Grid) -> np.ndarray:
+    """Legs so nearly flat that the tangent parameter's rounding (the row heights over the
+    rise, times the machine epsilon) could pick the wrong piece, or whose band formula
+    cancels: those rows are evaluated united."""
+    rise = np.abs(q[:, 1] - p[:, 1])
+    scale = (np.abs(p[:, 1]) + np.abs(q[:, 1]) + abs(grid.origin_v)
+             + grid.shape[0] * grid.resolution_m + radius)
+    with np.errstate(divide="ignore"):
+        return (rise > FLAT_RISE_M) & (scale * np.finfo(float).eps / rise > PIECE_TOLERANCE)
 
 
 def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
@@ -66,8 +97,8 @@ def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
     dy + px, and the disc round p (t <= 0) or q (t >= 1) on the few rows near the ends. A
     flat leg's extremes are at its left and right ends, a point leg's at itself. The
     rightmost point is the same with s negated. Each piece is computed as it was when all
-    three were evaluated and united, so a cell centre at exactly the radius falls the
-    same way.
+    three were evaluated and united; where the choice could matter for a cell (an end at
+    a cell centre, a nearly flat leg), :func:`capsule_spans` unites the three again.
     """
     d = q - p
     length = np.hypot(d[:, 0], d[:, 1])
@@ -103,6 +134,53 @@ def _disc(centre: np.ndarray, dv: np.ndarray, radius: float, side: float) -> np.
     radius."""
     half = np.sqrt(np.maximum(radius**2 - dv**2, 0.0))
     return np.where(np.abs(dv) <= radius, centre + side * half, -side * np.inf)
+
+
+def _united_ends(p: np.ndarray, q: np.ndarray, v: np.ndarray, radius: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The u-interval of points (u, v) within ``radius`` of segment pq, per row v (p, q
+    per row): all three pieces evaluated and united, the capsule being convex. The exact
+    reference :func:`_row_ends` falls back on where it cannot be sure of its piece."""
+    lo = np.full(len(v), np.inf)
+    hi = np.full(len(v), -np.inf)
+    for end in (p, q):
+        dv = v - end[:, 1]
+        half = np.sqrt(np.maximum(radius**2 - dv**2, 0.0))
+        inside = np.abs(dv) <= radius
+        lo = np.where(inside, np.minimum(lo, end[:, 0] - half), lo)
+        hi = np.where(inside, np.maximum(hi, end[:, 0] + half), hi)
+    d = q - p
+    length = np.hypot(d[:, 0], d[:, 1])
+    moving = length > 0
+    # Band: points whose projection falls on the segment and whose distance is <= radius.
+    # On the line v, u ranges where |cross| <= radius * length and 0 <= dot <= length^2.
+    # A nearly vertical or horizontal leg overflows a quotient to +-inf: the right limit.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ux, uy = d[:, 0], d[:, 1]
+        dv = v - p[:, 1]
+        # |ux * dv - uy * (u - px)| <= radius * length  ->  u in [a, b] when uy != 0
+        c1 = (ux * dv - radius * length) / np.where(uy == 0, np.nan, uy)
+        c2 = (ux * dv + radius * length) / np.where(uy == 0, np.nan, uy)
+        # 0 <= ux (u - px) + uy dv <= length^2  ->  u in [e, f] when ux != 0
+        e1 = (-uy * dv) / np.where(ux == 0, np.nan, ux)
+        e2 = (length**2 - uy * dv) / np.where(ux == 0, np.nan, ux)
+        bounds = [np.minimum(c1, c2), np.maximum(c1, c2), np.minimum(e1, e2), np.maximum(e1, e2)]
+    a_lo, a_hi, b_lo, b_hi = (b + p[:, 0] for b in bounds)
+    # Horizontal legs (uy == 0): the band is |dv| <= radius; vertical legs (ux == 0): the
+    # projection condition is 0 <= uy dv <= length^2.
+    horizontal = uy == 0
+    a_lo = np.where(horizontal, np.where(np.abs(dv) <= radius, -np.inf, np.inf), a_lo)
+    a_hi = np.where(horizontal, np.where(np.abs(dv) <= radius, np.inf, -np.inf), a_hi)
+    vertical = ux == 0
+    on = (uy * dv >= 0) & (uy * dv <= length**2)
+    b_lo = np.where(vertical, np.where(on, -np.inf, np.inf), b_lo)
+    b_hi = np.where(vertical, np.where(on, np.inf, -np.inf), b_hi)
+    band_lo = np.where(moving, np.maximum(a_lo, b_lo), np.inf)
+    band_hi = np.where(moving, np.minimum(a_hi, b_hi), -np.inf)
+    band = band_hi >= band_lo
+    lo = np.where(band, np.minimum(lo, band_lo), lo)
+    hi = np.where(band, np.maximum(hi, band_hi), hi)
+    return lo, hi
 
 
 def capsule_cells(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
