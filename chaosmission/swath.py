@@ -78,7 +78,7 @@ def _unsure_legs(p: np.ndarray, q: np.ndarray, radius: float, grid: Grid) -> np.
     rise = np.abs(q[:, 1] - p[:, 1])
     scale = (np.abs(p[:, 1]) + np.abs(q[:, 1]) + abs(grid.origin_v)
              + grid.shape[0] * grid.resolution_m + radius)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         return (rise > FLAT_RISE_M) & (scale * np.finfo(float).eps / rise > PIECE_TOLERANCE)
 
 
