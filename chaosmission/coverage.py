@@ -31,7 +31,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
 from chaosmission.chaos import DEFAULT_K, iterate, orbit
-from chaosmission.decomposition import Decomposition, Rect
+from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.errors import PlanningError
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
@@ -381,14 +381,10 @@ def _complete(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
     lay within 26 m), so every change of gap cost a long leg: 99 % coverage at 3.8-3.9
     A/w instead of 3.0-3.1."""
     remaining = np.array(stops, dtype=np.int64)
-    rects = [decomposition.subregions[r].rect for r in stops]
-    bounds = np.array([(r.u0, r.v0, r.u1, r.v1) for r in rects], float).reshape(-1, 4)
+    bounds = rect_bounds([decomposition.subregions[r].rect for r in stops])
     while len(remaining) and not policy.done():
-        here = builder.region
-        u, v = builder.last
-        away = np.hypot(np.maximum(np.maximum(bounds[:, 0] - u, u - bounds[:, 2]), 0.0),
-                        np.maximum(np.maximum(bounds[:, 1] - v, v - bounds[:, 3]), 0.0))
-        away[remaining == here] = -1.0  # the current sub-region first, if it has gaps
+        away = distances_to(bounds, *builder.last)
+        away[remaining == builder.region] = -1.0  # the current sub-region first, if it has gaps
         nearest = remaining[np.argsort(away, kind="stable")[:ENTRY_STOPS]].tolist()
         filled = [r for r in nearest if not policy.has_gaps(decomposition.subregions[r].rect)]
         if filled:  # covered by legs flown since: nothing left to aim at there

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,6 +71,18 @@ class Rect:
         """The (possibly degenerate) overlap of two rectangles."""
         return Rect(max(self.u0, other.u0), max(self.v0, other.v0),
                     min(self.u1, other.u1), min(self.v1, other.v1))
+
+
+def rect_bounds(rects: Sequence[Rect]) -> np.ndarray:
+    """(n, 4) array of the rectangles' (u0, v0, u1, v1)."""
+    return np.array([(r.u0, r.v0, r.u1, r.v1) for r in rects], float).reshape(-1, 4)
+
+
+def distances_to(bounds: np.ndarray, u: float, v: float) -> np.ndarray:
+    """Distance from (u, v) to each rectangle of ``bounds`` (:func:`rect_bounds`), 0 on or
+    inside it."""
+    return np.hypot(np.maximum(np.maximum(bounds[:, 0] - u, u - bounds[:, 2]), 0.0),
+                    np.maximum(np.maximum(bounds[:, 1] - v, v - bounds[:, 3]), 0.0))
 
 
 @dataclass(frozen=True)

@@ -90,7 +90,7 @@ import numpy as np
 import shapely
 
 from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
-from chaosmission.decomposition import Decomposition, Rect
+from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
 from chaosmission.routing import INSET_M, free_legs
@@ -690,8 +690,7 @@ class GuidedPolicy:
         u, v = self._take(draw, points, score)
         # The stop whose rectangle holds the point (candidates are inset or snapped to
         # cell centres, so it lies inside one; the nearest, should it sit on a shared side).
-        which = int(np.argmin([math.hypot(max(r.u0 - u, 0.0, u - r.u1),
-                                          max(r.v0 - v, 0.0, v - r.v1)) for r in rects]))
+        which = int(np.argmin(distances_to(rect_bounds(rects), u, v)))
         return which, np.array([(u, v)])
 
     def done(self) -> bool:

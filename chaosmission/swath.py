@@ -141,14 +141,10 @@ def _united_ends(p: np.ndarray, q: np.ndarray, v: np.ndarray, radius: float
     """The u-interval of points (u, v) within ``radius`` of segment pq, per row v (p, q
     per row): all three pieces evaluated and united, the capsule being convex. The exact
     reference :func:`_row_ends` falls back on where it cannot be sure of its piece."""
-    lo = np.full(len(v), np.inf)
-    hi = np.full(len(v), -np.inf)
-    for end in (p, q):
-        dv = v - end[:, 1]
-        half = np.sqrt(np.maximum(radius**2 - dv**2, 0.0))
-        inside = np.abs(dv) <= radius
-        lo = np.where(inside, np.minimum(lo, end[:, 0] - half), lo)
-        hi = np.where(inside, np.maximum(hi, end[:, 0] + half), hi)
+    lo = np.minimum(_disc(p[:, 0], v - p[:, 1], radius, -1.0),
+                    _disc(q[:, 0], v - q[:, 1], radius, -1.0))
+    hi = np.maximum(_disc(p[:, 0], v - p[:, 1], radius, 1.0),
+                    _disc(q[:, 0], v - q[:, 1], radius, 1.0))
     d = q - p
     length = np.hypot(d[:, 0], d[:, 1])
     moving = length > 0
