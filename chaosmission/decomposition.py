@@ -218,9 +218,9 @@ def greedy_sweep(free: np.ndarray) -> list[Box]:
     for j in range(free.shape[0] + 1):
         lo, hi = (bounds[j], bounds[j + 1]) if j < free.shape[0] else (0, 0)
         run_starts, run_ends = starts[lo:hi], ends[lo:hi]
-        run = np.searchsorted(run_starts, first_col, side="right") - 1
-        inside = (run >= 0) & (end_col <= run_ends[np.maximum(run, 0)] if len(run_ends)
-                               else np.zeros(len(run), dtype=bool))
+        run = np.searchsorted(run_starts, first_col, side="right") - 1  # -1: none to the left
+        run_end = run_ends[np.maximum(run, 0)] if len(run_ends) else np.zeros_like(run)
+        inside = (run >= 0) & (end_col <= run_end)
         if not inside.all():
             out = ~inside
             closed.append(np.column_stack([first_col[out], first_row[out], end_col[out],

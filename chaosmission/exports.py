@@ -269,8 +269,8 @@ def _merge_candidates(zones: list[Polygon], frame: LocalFrame,
     one union and hull per pair in shapely's array functions and one projection of all
     their vertices (the pairs times the merges were the fence fit's cost)."""
     a, b = np.triu_indices(len(zones), k=1)
-    new = [k for k, (i, j) in enumerate(zip(a, b, strict=True))
-           if (zones[i], zones[j]) not in known]
+    pairs = [(zones[i], zones[j]) for i, j in zip(a, b, strict=True)]
+    new = [k for k, pair in enumerate(pairs) if pair not in known]
     if new:
         geoms = np.asarray(zones, dtype=object)
         ia, ib = a[new], b[new]
@@ -278,10 +278,10 @@ def _merge_candidates(zones: list[Polygon], frame: LocalFrame,
                                                       axis=1))
         areas = shapely.area(frame.geometry_to_local(geoms))
         added = shapely.area(frame.geometry_to_local(hulls)) - areas[ia] - areas[ib]
-        for i, j, cost, hull in zip(ia, ib, added, hulls, strict=True):
-            known[(zones[i], zones[j])] = (float(cost), hull)
-    return [(*known[(zones[i], zones[j])][:1], int(i), int(j), known[(zones[i], zones[j])][1])
-            for i, j in zip(a, b, strict=True)]
+        for k, cost, hull in zip(new, added, hulls, strict=True):
+            known[pairs[k]] = (float(cost), hull)
+    return [(known[pair][0], int(i), int(j), known[pair][1])
+            for pair, i, j in zip(pairs, a, b, strict=True)]
 
 
 def _with_hull(zones: list[Polygon], a: int, b: int, hull: Polygon) -> list[Polygon]:
@@ -356,7 +356,7 @@ class Exporter:
         (after ``write_core``)."""
         if "png" not in self.formats:
             return [self.write_sorties, self.write_report]
-        return [self.send_preview, self.write_sorties, self.write_preview, self.write_report]
+        return [self.write_sorties, self.write_preview, self.write_report]
 
     @contextmanager
     def preview_in_background(self) -> Iterator[None]:
@@ -420,10 +420,10 @@ class Exporter:
                 write_sortie_geojson(bundle, stem.with_suffix(".geojson"), sortie.index,
                                      sortie.length_m, sortie.flight_time_s)
 
-    def send_preview(self, plan: Plan, folder: Path | None = None) -> None:
+    def send_preview(self, plan: Plan) -> None:
         """Hand the plan and its patrol to the preview worker, if there is one and it has
-        none yet, so that it renders while the rest is computed and written: as soon as
-        the path is measured (``plan_field``'s ``on_path``), else as the first writer."""
+        none yet, so that it renders while the rest is computed and written (as soon as
+        the path is measured: ``plan_field``'s ``on_path``)."""
         if self._preview_worker is not None and not self._preview_worker.submitted:
             self._preview_worker.submit(plan, self.patrol(plan))
 
@@ -431,6 +431,7 @@ class Exporter:
         """preview.png of the whole patrol: the worker's picture, or rendered here."""
         start = time.perf_counter()
         if self._preview_worker is not None:
+            self.send_preview(plan)  # a no-op when on_path has handed it over already
             png, self.timings_s["preview"] = self._preview_worker.result()
             self.timings_s["preview_wait"] = time.perf_counter() - start
         else:
