@@ -217,7 +217,7 @@ def command_main(sizes: list[float]) -> None:
 def imports_main() -> None:
     """What each heavy import costs, alone, in a fresh interpreter."""
     for what in ("chaosmission.cli; chaosmission.cli.build_parser()", "numpy", "shapely",
-                 "pyproj", "scipy.sparse.csgraph", "scipy.ndimage", "matplotlib.figure",
+                 "pyproj", "matplotlib.figure",
                  "mavsdk.asyncio", "pymavlink.dialects.v20.common"):
         code = f"import time; t = time.perf_counter(); import {what}; " \
                "print(time.perf_counter() - t)"

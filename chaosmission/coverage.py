@@ -27,12 +27,11 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, shortest_path
 
 from chaosmission.chaos import DEFAULT_K, iterate, orbit
 from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.errors import PlanningError
+from chaosmission.graph import Graph, components
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
 ORDERS = ("cw", "ccw", "random")
@@ -157,19 +156,16 @@ class CoveragePath:
         return max((steps for _, steps in self.transitions), default=0)
 
 
-def adjacency_matrix(decomposition: Decomposition) -> csr_matrix:
-    """The sub-region graph as a sparse symmetric matrix."""
-    n = len(decomposition.subregions)
+def adjacency_graph(decomposition: Decomposition) -> Graph:
+    """The sub-region graph: an edge between every two sub-regions that share a portal."""
     pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
-    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    return csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    return Graph.from_edges(len(decomposition.subregions), pairs[:, 0], pairs[:, 1])
 
 
 def check_connected(decomposition: Decomposition) -> None:
     """Refuse a free space that falls apart: no safe flight connects the pieces."""
-    graph = adjacency_matrix(decomposition)
-    count, labels = connected_components(graph, directed=False)
+    pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
+    count, labels = components(len(decomposition.subregions), pairs[:, 0], pairs[:, 1])
     if count > 1:
         sizes = np.bincount(labels, weights=[r.rect.area for r in decomposition.subregions])
         raise PlanningError(
@@ -186,7 +182,7 @@ def connected_path(decomposition: Decomposition, start: int, order: str,
     ``targets`` (default: all), passing through others where the graph needs it, and on
     back towards ``start`` (not repeated at the end)."""
     stops = visit_order(decomposition, start, order, rng, targets)
-    return _join(adjacency_matrix(decomposition), stops)
+    return _join(adjacency_graph(decomposition), stops)
 
 
 def visit_order(decomposition: Decomposition, start: int, order: str,
@@ -195,8 +191,8 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
     connected-path visits them (see the module docstring)."""
     if order not in ORDERS:
         raise PlanningError(f"order must be one of {', '.join(ORDERS)}, got {order!r}")
-    graph = adjacency_matrix(decomposition)
-    n = graph.shape[0]
+    graph = adjacency_graph(decomposition)
+    n = graph.size
     wanted = np.zeros(n, dtype=bool)
     wanted[list(range(n)) if targets is None else list(targets)] = True
     wanted[start] = True
@@ -218,7 +214,7 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
             hops = np.ones(len(candidates))
         else:
             candidates = np.flatnonzero(~visited)
-            hops = shortest_path(graph, unweighted=True, indices=current)[candidates]
+            hops = graph.breadth_first(current)[0][candidates]
         turn = (sign * (angles[candidates] - angles[current])) % (2 * math.pi)
         best = candidates[np.lexsort((turn, hops))[0]]
         visited[best] = True
@@ -234,25 +230,13 @@ def _angles(decomposition: Decomposition) -> np.ndarray:
     return np.arctan2(centres[:, 1] - centroid[1], centres[:, 0] - centroid[0])
 
 
-def _join(graph: csr_matrix, stops: list[int]) -> list[int]:
+def _join(graph: Graph, stops: list[int]) -> list[int]:
     """Connect consecutive stops, and the last back to the first, by shortest hop paths."""
     ends = stops + stops[:1]
     walk = [stops[0]]
     for a, b in zip(ends[:-1], ends[1:], strict=True):
-        walk.extend(_hop_path(graph, a, b)[1:])
+        walk.extend(graph.hop_path(a, b)[1:])
     return walk[:-1] if len(walk) > 1 else walk  # a closed walk ends at its start
-
-
-def _hop_path(graph: csr_matrix, a: int, b: int) -> list[int]:
-    if a == b:
-        return [a]
-    if b in graph.indices[graph.indptr[a]:graph.indptr[a + 1]]:
-        return [a, b]  # neighbours: the one shortest path, without a search
-    _, pred = shortest_path(graph, unweighted=True, indices=a, return_predecessors=True)
-    path = [b]
-    while path[-1] != a:
-        path.append(int(pred[path[-1]]))
-    return path[::-1]
 
 
 def split_iterations(areas: np.ndarray, n1: int) -> np.ndarray:
@@ -294,7 +278,7 @@ def cover(decomposition: Decomposition, start_uv: Point, n1: int, loops: int, or
     builder.add([start_uv], START, start, 0)
     policy.begin(start_uv)
     walk = connected_path(decomposition, start, order, rng, targets)
-    graph = adjacency_matrix(decomposition)
+    graph = adjacency_graph(decomposition)
     for loop in range(loops):
         stops = policy.revisit(decomposition, chosen.tolist())
         if stops is not None:
@@ -337,7 +321,7 @@ def _loop(decomposition: Decomposition, legs: Iterable[tuple[int, int]],
             builder.transit(plan_transition(decomposition, here, there), loop)
 
 
-def _visit(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
+def _visit(decomposition: Decomposition, graph: Graph, stops: list[int],
            builder: _PathBuilder, policy: CoveragePolicy, loop: int,
            budget: np.ndarray) -> None:
     """One open walk of a policy through ``stops`` (in the connected-path order), covering
@@ -367,7 +351,7 @@ def _visit(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
             return
 
 
-def _complete(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
+def _complete(decomposition: Decomposition, graph: Graph, stops: list[int],
               builder: _PathBuilder, policy: CoveragePolicy) -> None:
     """The completion phase: waypoint by waypoint until no stop has gaps left (or the
     policy's goal is met), each one the policy's choice among the current sub-region, if
@@ -394,7 +378,7 @@ def _complete(decomposition: Decomposition, graph: csr_matrix, stops: list[int],
         _enter(decomposition, graph, nearest, builder, policy, -1, COMPLETION)
 
 
-def _enter(decomposition: Decomposition, graph: csr_matrix, offered: list[int],
+def _enter(decomposition: Decomposition, graph: Graph, offered: list[int],
            builder: _PathBuilder, policy: CoveragePolicy, loop: int, kind: int
            ) -> int | None:
     """Offer the next waypoint in one of ``offered`` to the policy (``kind`` ENTRY, or
@@ -404,7 +388,7 @@ def _enter(decomposition: Decomposition, graph: csr_matrix, offered: list[int],
     rects = [decomposition.subregions[r].rect for r in offered]
     which, entry = policy.enter(rects, builder.last, kind == COMPLETION)
     if not len(entry):
-        chain = _hop_path(graph, builder.region, offered[0])
+        chain = graph.hop_path(builder.region, offered[0])
         builder.transit(plan_transition(decomposition, chain[0], chain[1]), loop)
         return None
     builder.add(entry, kind, offered[which], loop)

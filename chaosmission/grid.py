@@ -29,6 +29,7 @@ from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
 from chaosmission.errors import PlanningError
+from chaosmission.graph import components
 from chaosmission.projection import LocalField
 
 # Blocked shapes within this distance of a grid line are taken to end on it, so that
@@ -208,10 +209,6 @@ def piece_windows(mask: np.ndarray) -> tuple[np.ndarray, list[tuple[slice, slice
 
 def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
     """Labels, their number, and the row runs with each run's label."""
-    # Imported here: only planning labels pieces, and plan-less commands start faster.
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import connected_components
-
     labels = np.zeros(mask.shape, dtype=np.int32)
     rows, starts, ends = row_runs(mask)
     if not len(rows):
@@ -223,8 +220,7 @@ def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
     count = np.maximum(hi - lo, 0)
     below = np.repeat(np.arange(len(rows)), count)
     above = np.arange(count.sum()) + np.repeat(lo - (np.cumsum(count) - count), count)
-    graph = csr_matrix((np.ones(len(below)), (below, above)), shape=(len(rows),) * 2)
-    pieces, piece = connected_components(graph, directed=False)
+    pieces, piece = components(len(rows), below, above)
     # Number the pieces by their first run, which holds their first cell in row-major order.
     first_run = np.full(pieces, len(rows))
     np.minimum.at(first_run, piece, np.arange(len(rows)))

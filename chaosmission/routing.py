@@ -35,11 +35,10 @@ from functools import lru_cache
 
 import numpy as np
 import shapely
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 from chaosmission.decomposition import Decomposition, Rect
 from chaosmission.errors import PlanningError
+from chaosmission.graph import Graph
 from chaosmission.transitions import cut_to_portal
 
 Point = tuple[float, float]
@@ -67,7 +66,7 @@ class Router:
         self._graph = _centre_distance_graph(decomposition)
         self._region = decomposition.grid.free_region
         shapely.prepare(self._region)
-        self._tree = lru_cache(maxsize=8)(self._tree_towards)
+        self._tree = lru_cache(maxsize=8)(self._graph.tree_towards)
 
     def chain(self, source: int, target: int) -> list[int]:
         """Sub-region ids from ``source`` to ``target`` (both included), shortest by centres."""
@@ -143,15 +142,6 @@ class Router:
                 "sub-region: no safe leg can start or end there"
             ) from None
 
-    def _tree_towards(self, target: int) -> np.ndarray:
-        """For every region, the next region on its shortest chain to ``target`` (-1: none)."""
-        _, predecessors = shortest_path(self._graph, directed=False, indices=target,
-                                        return_predecessors=True)
-        towards = predecessors.astype(np.int64)
-        towards[towards < 0] = -1
-        towards[target] = target
-        return towards
-
 
 def free_legs(region, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Whether each straight leg starts[i] -> ends[i] (n, 2) lies in ``region``, the grid's
@@ -165,13 +155,9 @@ def route(decomposition: Decomposition, start_uv: Point, end_uv: Point) -> list[
     return Router(decomposition).route(start_uv, end_uv)
 
 
-def _centre_distance_graph(decomposition: Decomposition) -> csr_matrix:
+def _centre_distance_graph(decomposition: Decomposition) -> Graph:
     """The sub-region graph weighted by the distance between neighbouring centres."""
-    n = len(decomposition.subregions)
     centres = np.array([r.rect.centre for r in decomposition.subregions]).reshape(-1, 2)
     pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
-    # A zero weight would read as "no edge" in a sparse matrix; regions are >= 1 cell apart.
-    weights = np.maximum(np.hypot(*(centres[pairs[:, 0]] - centres[pairs[:, 1]]).T), 1e-9)
-    rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    return csr_matrix((np.concatenate([weights, weights]), (rows, cols)), shape=(n, n))
+    weights = np.hypot(*(centres[pairs[:, 0]] - centres[pairs[:, 1]]).T)
+    return Graph.from_edges(len(decomposition.subregions), pairs[:, 0], pairs[:, 1], weights)
