@@ -16,7 +16,9 @@ safety zones and transitions of at most two steps:
   affine map onto the target rectangle shrunk by half a swath (a side too short for that
   collapses to its centre line).
 * The choice plays the observer against itself. Every candidate within ``ACCEPT_SHARE``
-  of the best new-cells-per-metre is acceptable; if more than one is, the planner
+  of the best new-cells-per-metre is acceptable (within its square in a sub-region under
+  ``NARROW_SWATHS`` across and in the completion, where the waypoints have less room); if
+  more than one is, the planner
   estimates where an observer who knows all of this and the coverage so far (but not the
   key) would guess the next waypoint: the geometric median of the greedy choices among
   ``GUESS_SETS`` candidate sets drawn uniformly on the torus. It flies the acceptable
@@ -36,14 +38,14 @@ safety zones and transitions of at most two steps:
   visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable cells
   uncovered, and the bar drops by ``BAR_DECAY`` per loop.
 * The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across (or
-  a corridor that long, see ``CORRIDOR_SWATHS``) flies one lap of its rectangle, half a
-  swath inside the sides that border blocked cells and on the sides shared with free
-  neighbours: the lap sweeps the edge strips (which straight legs between interior points
-  touch only at their ends) once, the chaotic legs do the rest. A smaller sub-region gets
-  no lap (its corners would be most of its waypoints, and an observer who sees a lap
-  start knows them); instead
-  ``EDGE_CANDIDATES`` of every draw lie on that lap rectangle's border, one of them on the
-  side the drone is on, so that the choice rule can sweep an edge strip when that pays.
+  a corridor ``CORRIDOR_LAP_SWATHS`` long, see ``CORRIDOR_SWATHS``) flies one lap of its
+  rectangle, half a swath inside the sides that border blocked cells and on the sides
+  shared with free neighbours: the lap sweeps the edge strips (which straight legs between
+  interior points touch only at their ends) once, the chaotic legs do the rest. A smaller
+  sub-region gets no lap (its corners would be many of its waypoints, and an observer who
+  sees a lap start knows them); instead ``EDGE_CANDIDATES`` of every draw lie on that lap
+  rectangle's border, one of them on the side the drone is on, so that the choice rule can
+  sweep an edge strip when that pays.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
   keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
   ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
@@ -126,16 +128,30 @@ ENTRY_DRAWS = 1
 GUESS_SETS = 16
 GUESS_ROUNDS = 8
 # A sub-region is lapped only when both its sides span at least this many swaths: there a
-# lap is a small share of its waypoints and pays for itself in coverage per metre; in a
-# smaller one the lap's corners would be most of its waypoints, and they are predictable.
-LAP_MIN_SWATHS = 6.0
+# lap is a small share of its waypoints and pays for itself in coverage per metre (the
+# square, 20 swaths across: 90 % at 1.58 A/w with its lap, 1.74 without). In a smaller one
+# the lap's corners, which an observer who sees the lap start knows, cost more than the
+# path they save: at 6 swaths, laps were 2-7 % of the random fields' and the farm's
+# waypoints, all guessed exactly, and they held the fields' score at 0.53-0.66; the edge
+# candidates sweep those edge strips instead, for about 0.1 A/w more path to 90 %
+# (bench/predictability.py --fields, README).
+LAP_MIN_SWATHS = 12.0
 # A sub-region narrower than this many swaths is a corridor: a path there sweeps it end to
-# end whatever it does, with no room to hide where along it the drone goes next, so a long
-# one (LAP_MIN_SWATHS long) is lapped too: its lap is that sweep, the cheapest one (chaotic
-# legs bouncing along the ring of corridors of missions/paper_case took its 99 % coverage
-# from 2.2 to 3.6 A/w). Small sub-regions keep edge candidates instead: lapping every one
-# under two swaths made laps a quarter of the waypoints of the random fields.
+# end whatever it does, with no room to hide where along it the drone goes next, so one at
+# least CORRIDOR_LAP_SWATHS long is lapped too: its lap is that sweep, the cheapest one
+# (chaotic legs bouncing along the ring of corridors of missions/paper_case took its 99 %
+# coverage from 2.2 to 3.6 A/w). Small sub-regions keep edge candidates instead: lapping
+# every one under two swaths made laps a quarter of the waypoints of the random fields.
 CORRIDOR_SWATHS = 2.0
+CORRIDOR_LAP_SWATHS = 6.0
+# In a sub-region narrower than this many swaths that is not lapped, and in the completion,
+# a candidate is acceptable within the square of the share (0.64 at the default 0.8; greed
+# stays greed): there a waypoint has little room (a swath or two to vary in, a few gaps
+# left), and the choice among the best few alone was easy to foresee (the random fields'
+# coverage phase at 0.57-0.71 and completion at 0.37-0.71 of the blind guess). Wider
+# sub-regions keep the share: looser there, missions/large took more path to 90 % than its
+# goal allows (2.01-2.02 A/w against 2.00; bench/predictability.py, README).
+NARROW_SWATHS = 6.0
 # Of each draw of the candidates in a sub-region that is not lapped, this many lie on the
 # border of its lap rectangle (the first on the side the last waypoint lies on, if any): a
 # leg along that border sweeps the edge strip a lap would have swept, when that pays most.
@@ -158,7 +174,9 @@ class Draw:
     pooled blocks of one point per orbit go to them in turn (else all go to ``rect``), and
     only candidates whose straight leg lies in the free region may be flown; ``keyed``:
     the candidate flown is the rule's choice among those of one of them, drawn uniformly
-    with the key among those with a leg that may be flown (else among all)."""
+    with the key among those with a leg that may be flown (else among all);
+    ``accept_share``: the share of the best score a candidate needs to be acceptable, if
+    not the policy's (see ``NARROW_SWATHS``)."""
 
     rect: Rect
     margin: float
@@ -168,6 +186,7 @@ class Draw:
     edges: bool = False
     targets: tuple[Rect, ...] = ()
     keyed: bool = False
+    accept_share: float | None = None
 
 
 def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
@@ -378,6 +397,9 @@ class GuidedPolicy:
         self.lap = perimeter
         self.lap_min_side = lap_min_swaths * swath_m
         self.corridor_side = CORRIDOR_SWATHS * swath_m
+        self.corridor_lap_side = CORRIDOR_LAP_SWATHS * swath_m
+        self.narrow_side = NARROW_SWATHS * swath_m
+        self.loose_share = accept_share**2
         self.edge_candidates = edge_candidates
         self.warp = warp
         self.until = until_coverage
@@ -530,7 +552,7 @@ class GuidedPolicy:
                 score = self._one_target(draw, score, rng.uniform(size=sets))
             points = points.reshape(sets, k, 2)
             flown = (per_metre.max(axis=1) >= draw.bar) & (score.max(axis=1) >= 0.0)
-            index = pick(points[flown], score[flown], away_from, self.accept_share)
+            index = pick(points[flown], score[flown], away_from, self._share(draw))
             chosen.append(points[flown][np.arange(len(index)), index])
             if sum(map(len, chosen)) >= sets:
                 break
@@ -561,12 +583,16 @@ class GuidedPolicy:
         """Fly the candidate the choice rule picks and re-key the orbit it came from
         (draws are pooled in blocks of one point per orbit, so that is its index modulo
         the number of orbits)."""
-        guess = None
-        if acceptable(score, self.accept_share).sum() > 1:
+        guess, share = None, self._share(draw)
+        if acceptable(score, share).sum() > 1:
             guess = self.guess(draw, self.last, self._guess_rng)
-        best = int(pick(points[None], score[None], guess, self.accept_share)[0])
+        best = int(pick(points[None], score[None], guess, share)[0])
         self.orbits.rekey(best % len(self.orbits.states))
         return self._fly((float(points[best, 0]), float(points[best, 1])))
+
+    def _share(self, draw: Draw) -> float:
+        """The acceptance share of ``draw``: its own, or the policy's."""
+        return self.accept_share if draw.accept_share is None else draw.accept_share
 
     def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
         """Half a swath inside a side that borders blocked cells, 0 on a side between free
@@ -587,7 +613,7 @@ class GuidedPolicy:
     def _lapped_rect(self, rect: Rect) -> bool:
         """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS`` and ``CORRIDOR_SWATHS``)."""
         short, long = sorted((rect.width, rect.height))
-        corridor = short < self.corridor_side and long >= self.lap_min_side
+        corridor = short < self.corridor_side and long >= self.corridor_lap_side
         return self.lap and (short >= self.lap_min_side or corridor)
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:
@@ -619,7 +645,10 @@ class GuidedPolicy:
         misses = 0
         while (len(points) < n and misses < PATIENCE and not self.done()
                and not self._finished(rect)):
-            draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate, edges=True)
+            narrow = min(rect.width, rect.height) < self.narrow_side
+            loose = self.loose_share if narrow and not self._lapped_rect(rect) else None
+            draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate, edges=True,
+                        accept_share=loose)
             candidates, score, per_metre = self._draw(draw)
             if per_metre.max() < draw.bar:
                 misses += 1
@@ -681,7 +710,8 @@ class GuidedPolicy:
         inset = 0.0 if completing else ENTRY_INSET_SWATHS * 2 * self.margin
         draws = COMPLETION_DRAWS if completing else ENTRY_DRAWS
         draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,
-                    targets=tuple(rects), keyed=not completing)
+                    targets=tuple(rects), keyed=not completing,
+                    accept_share=self.loose_share if completing else None)
         points, score, _ = self._draw(draw)
         if score.max() < 0.0:
             return 0, np.empty((0, 2))

@@ -19,6 +19,8 @@ from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
     COMPLETION_DRAWS,
+    CORRIDOR_LAP_SWATHS,
+    CORRIDOR_SWATHS,
     LAP_MIN_SWATHS,
     CoverageRaster,
     Draw,
@@ -150,8 +152,10 @@ def test_with_a_coverage_goal_later_loops_only_finish_the_pass():
 
 
 def test_every_pass_laps_every_target_of_a_field_of_several_subregions():
-    one = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, **OPEN))
-    two = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, loops=2, order="random", **OPEN))
+    # Sub-regions six swaths across lapped, so that several are (the default laps fewer).
+    one = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, lap_min_swaths=6.0, **OPEN))
+    two = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, loops=2, order="random",
+                                               lap_min_swaths=6.0, **OPEN))
     laps = one.path.kind == PERIMETER
     assert len(set(one.path.region[laps].tolist())) >= 3
     for loop in (0, 1):
@@ -160,7 +164,7 @@ def test_every_pass_laps_every_target_of_a_field_of_several_subregions():
 
 
 def test_laps_run_inside_the_subregions():
-    p = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, **OPEN))
+    p = plan_field(PAPER_FIELD, PlanSettings(seed=2, n1=40, lap_min_swaths=6.0, **OPEN))
     laps = p.path.uv[p.path.kind == PERIMETER]
     assert len(laps) >= 5
     for (u, v), region in zip(laps, p.path.region[p.path.kind == PERIMETER], strict=True):
@@ -388,11 +392,14 @@ def test_entries_are_straight_legs_inside_the_free_region():
 def test_only_subregions_many_swaths_across_are_lapped():
     """A lap's corners are foreseeable, so only a sub-region where they are a small share
     of the waypoints gets one; in the others some candidates lie on the lap's border."""
-    p = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=10.0))
+    p = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=5.0))
     lapped = {int(r) for r in p.path.region[p.path.kind == PERIMETER]}
-    sides = {r.id: min(r.rect.width, r.rect.height) for r in p.decomposition.subregions}
-    assert lapped and all(sides[r] >= LAP_MIN_SWATHS * 10.0 for r in lapped)
-    low = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=10.0,
+    sides = {r.id: sorted((r.rect.width, r.rect.height)) for r in p.decomposition.subregions}
+    roomy = {r for r in lapped if sides[r][0] >= LAP_MIN_SWATHS * 5.0}
+    corridors = {r for r in lapped if sides[r][0] < CORRIDOR_SWATHS * 5.0
+                 and sides[r][1] >= CORRIDOR_LAP_SWATHS * 5.0}
+    assert roomy and lapped == roomy | corridors
+    low = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=5.0,
                                                     **STEALTH["low"]))
     assert len({int(r) for r in low.path.region[low.path.kind == PERIMETER]}) > len(lapped)
 
@@ -449,6 +456,29 @@ def test_a_long_corridor_is_lapped_a_small_subregion_is_not():
     assert policy._lapped_rect(Rect(0, 0, 100, 8))  # 1.6 swaths wide, 20 long
     assert not policy._lapped_rect(Rect(0, 0, 20, 8))  # a corridor, but short
     assert not policy._lapped_rect(Rect(0, 0, 25, 25))  # 5 swaths: edge candidates
-    assert policy._lapped_rect(Rect(0, 0, 30, 30))
+    assert not policy._lapped_rect(Rect(0, 0, 55, 200))  # 11 swaths: edge candidates
+    assert policy._lapped_rect(Rect(0, 0, 60, 60))
     assert not GuidedPolicy(grid, 5.0, key_from_seed(14), 4, perimeter=False)._lapped_rect(
         Rect(0, 0, 100, 8))
+
+
+def test_narrow_subregions_and_the_completion_accept_more_candidates():
+    """Where a waypoint has little room (a sub-region under NARROW_SWATHS across, the
+    completion's gaps), a candidate is acceptable within the square of the share; a wider
+    sub-region keeps the share, so its coverage per metre does not suffer."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(15), 4, accept_share=0.8)
+    shares = []
+
+    def take(draw, points, score):
+        shares.append(draw.accept_share)
+        return (float(points[0, 0]), float(points[0, 1]))
+
+    policy._take = take
+    policy.begin((10.0, 10.0))
+    policy.cover(Rect(0, 0, 25, 100), (10.0, 10.0), 1)  # 5 swaths across
+    policy.cover(Rect(0, 0, 40, 40), (10.0, 10.0), 1)  # 8 swaths: not narrow
+    policy.enter([Rect(0, 0, 100, 100)], (10.0, 10.0), completing=True)
+    policy.enter([Rect(0, 0, 100, 100)], (10.0, 10.0), completing=False)
+    assert shares == [pytest.approx(0.64), None, pytest.approx(0.64), None]
+    assert policy._share(Draw(Rect(0, 0, 1, 1), 0.0)) == 0.8

@@ -94,7 +94,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--stealth", choices=list(STEALTH), default="default",
                    help="guided: low laps every sub-region with room for it (least path for "
                         "coverage, but the laps' corners can be foreseen); default laps only "
-                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across; high flies no laps "
+                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across (and long corridors); "
+                        "high flies no laps "
                         "(about 10 %% more path to 90 %% coverage; README, bench/"
                         "predictability.py)")
     g.add_argument("--no-predictability", action="store_true",
