@@ -35,9 +35,13 @@ from chaosmission.graph import Graph, components
 from chaosmission.transitions import Transition, plan_transition, transition_steps
 
 ORDERS = ("cw", "ccw", "random")
-# A policy's open walk offers the move out of a sub-region to this many of the next stops
-# (the completion phase: to this many of the gaps nearest to it).
+# A policy's open walk offers the move out of a sub-region to this many of the next stops.
 ENTRY_STOPS = 5
+# The completion phase offers each waypoint to this many of the sub-regions with gaps nearest
+# to it: with five, which gap came next was easy to foresee where few were left (random-0's
+# completion at 0.38 of the blind guess, the farm's at 0.64; with eight 0.73 and 0.72, for no
+# more path to 99 %: bench/predictability.py --fields, 12 seeds).
+COMPLETION_STOPS = 8
 START, COVERAGE, TRANSITION, PERIMETER, COMPLETION, ENTRY = 0, 1, 2, 3, 4, 5
 Point = tuple[float, float]
 
@@ -355,7 +359,7 @@ def _complete(decomposition: Decomposition, graph: Graph, stops: list[int],
               builder: _PathBuilder, policy: CoveragePolicy) -> None:
     """The completion phase: waypoint by waypoint until no stop has gaps left (or the
     policy's goal is met), each one the policy's choice among the current sub-region, if
-    it has gaps, and the stops nearest to the current point (``ENTRY_STOPS`` in all, ties
+    it has gaps, and the stops nearest to the current point (``COMPLETION_STOPS`` in all, ties
     in the order of ``stops``): which gap is filled next depends on the keyed candidates
     too, not only where in it.
 
@@ -369,7 +373,7 @@ def _complete(decomposition: Decomposition, graph: Graph, stops: list[int],
     while len(remaining) and not policy.done():
         away = distances_to(bounds, *builder.last)
         away[remaining == builder.region] = -1.0  # the current sub-region first, if it has gaps
-        nearest = remaining[np.argsort(away, kind="stable")[:ENTRY_STOPS]].tolist()
+        nearest = remaining[np.argsort(away, kind="stable")[:COMPLETION_STOPS]].tolist()
         filled = [r for r in nearest if not policy.has_gaps(decomposition.subregions[r].rect)]
         if filled:  # covered by legs flown since: nothing left to aim at there
             keep = ~np.isin(remaining, filled)

@@ -68,7 +68,8 @@ safety zones and transitions of at most two steps:
   through the slivers between, whose hops an observer could foresee, and no order it can
   read off the connected-path. Where no candidate's leg is free, the move takes one paper
   transition towards the first of those stops and tries again from there. The
-  completion phase moves the same way, waypoint by waypoint, among the ``ENTRY_STOPS``
+  completion phase moves the same way, waypoint by waypoint, among the
+  ``coverage.COMPLETION_STOPS``
   sub-regions with gaps left nearest to it, the gap chosen by the rule (the stop is not
   drawn there: keyed stops made the completion wander).
   Transitions use the same keyed candidates (``TRANSITION_DRAWS`` draws, steered like the

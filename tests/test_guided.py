@@ -348,7 +348,8 @@ def test_the_completion_offers_the_gaps_nearest_to_the_drone(monkeypatch):
     plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.99, swath_m=10.0))
     assert len(offers) > 20
     for offered, here, away in offers:
-        assert len(offered) == min(coverage.ENTRY_STOPS, len(away)) and set(offered) <= set(away)
+        assert len(offered) == min(coverage.COMPLETION_STOPS, len(away))
+        assert set(offered) <= set(away)
         assert (offered[0] == here) == (here in away)
         others = [r for r in offered if r != here]
         left_out = [d for r, d in away.items() if r not in offered]
