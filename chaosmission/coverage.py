@@ -162,13 +162,13 @@ class CoveragePath:
 
 def adjacency_graph(decomposition: Decomposition) -> Graph:
     """The sub-region graph: an edge between every two sub-regions that share a portal."""
-    pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
+    pairs = decomposition.portal_pairs()
     return Graph.from_edges(len(decomposition.subregions), pairs[:, 0], pairs[:, 1])
 
 
 def check_connected(decomposition: Decomposition) -> None:
     """Refuse a free space that falls apart: no safe flight connects the pieces."""
-    pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
+    pairs = decomposition.portal_pairs()
     count, labels = components(len(decomposition.subregions), pairs[:, 0], pairs[:, 1])
     if count > 1:
         sizes = np.bincount(labels, weights=[r.rect.area for r in decomposition.subregions])
@@ -212,8 +212,8 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
         # Fewest hops first, then the smallest turn, then the lowest id. An unvisited
         # neighbour is one hop away, the fewest there are, so the search over the whole
         # graph is only needed when none is left.
-        candidates = np.array([r for r in decomposition.neighbours(current) if not visited[r]],
-                              dtype=np.int64)
+        neighbours = graph.neighbours(current)
+        candidates = neighbours[~visited[neighbours]]
         if len(candidates):
             hops = np.ones(len(candidates))
         else:

@@ -137,6 +137,11 @@ class Decomposition:
         """Ids of the sub-regions sharing a portal with ``region_id``, ascending."""
         return self._adjacency[region_id]
 
+    def portal_pairs(self) -> np.ndarray:
+        """(n, 2) ids of the two sub-regions of every portal (lower id first), in the
+        portals' order: the sub-region graph's edges."""
+        return np.array(list(self.portals), dtype=np.int64).reshape(-1, 2)
+
     def portal(self, a: int, b: int) -> Portal:
         """The portal between two neighbours (either order)."""
         return self.portals[(a, b) if a < b else (b, a)]

@@ -644,10 +644,10 @@ class GuidedPolicy:
         ``revisit``) or the coverage goal is met."""
         points: list[Point] = []
         misses = 0
+        narrow = min(rect.width, rect.height) < self.narrow_side
+        loose = self.loose_share if narrow and not self._lapped_rect(rect) else None
         while (len(points) < n and misses < PATIENCE and not self.done()
                and not self._finished(rect)):
-            narrow = min(rect.width, rect.height) < self.narrow_side
-            loose = self.loose_share if narrow and not self._lapped_rect(rect) else None
             draw = Draw(rect, self.margin, bar=self.leave_below * self.fresh_rate, edges=True,
                         accept_share=loose)
             candidates, score, per_metre = self._draw(draw)

@@ -158,6 +158,6 @@ def route(decomposition: Decomposition, start_uv: Point, end_uv: Point) -> list[
 def _centre_distance_graph(decomposition: Decomposition) -> Graph:
     """The sub-region graph weighted by the distance between neighbouring centres."""
     centres = np.array([r.rect.centre for r in decomposition.subregions]).reshape(-1, 2)
-    pairs = np.array(list(decomposition.portals), dtype=np.int64).reshape(-1, 2)
+    pairs = decomposition.portal_pairs()
     weights = np.hypot(*(centres[pairs[:, 0]] - centres[pairs[:, 1]]).T)
     return Graph.from_edges(len(decomposition.subregions), pairs[:, 0], pairs[:, 1], weights)
