@@ -77,10 +77,13 @@ safety zones and transitions of at most two steps:
   target: any point of those rectangles is safe (see :mod:`chaosmission.transitions`), so
   the safety argument is unchanged.
 * ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
-  completion phase then flies to uncovered cell centres: each waypoint is an entry (see
-  above) whose candidates snap to the uncovered centres nearest to the keyed draws, so
-  every leg covers at least one more cell (100 % in finite length) and both the gap
-  filled next and the cell in it stay secret.
+  completion phase then flies to the gaps: each waypoint is an entry (see above) whose
+  candidates stay where they were drawn if their leg crosses an uncovered cell, and
+  otherwise snap to the uncovered cell centre nearest to them, so every leg covers at
+  least one more cell (100 % in finite length) and both the gap filled next and where the
+  leg ends stay secret. Snapping every candidate put the waypoint on a gap's cell, which
+  an observer who knows the coverage finds within a few metres (the random fields'
+  completion at 0.6-1.0 of the blind guess; 1.1-1.7 with legs that end past the gap).
 """
 
 from __future__ import annotations
@@ -167,17 +170,17 @@ Point = tuple[float, float]
 
 @dataclass(frozen=True)
 class Draw:
-    """What a set of candidates is drawn for: the rectangle and its inset, how many
-    draws of every orbit are pooled, whether each candidate snaps to the nearest uncovered
-    cell centre (completion), the least new cells per metre the best candidate must add
-    for the set to be flown (0: any), whether some candidates lie on the lap border (see
-    ``EDGE_CANDIDATES``), and the rectangles of an entry into another sub-region: the
-    pooled blocks of one point per orbit go to them in turn (else all go to ``rect``), and
-    only candidates whose straight leg lies in the free region may be flown; ``keyed``:
-    the candidate flown is the rule's choice among those of one of them, drawn uniformly
-    with the key among those with a leg that may be flown (else among all);
-    ``accept_share``: the share of the best score a candidate needs to be acceptable, if
-    not the policy's (see ``NARROW_SWATHS``)."""
+    """What a set of candidates is drawn for: the rectangle and its inset, how many draws of
+    every orbit are pooled, whether a candidate whose leg crosses no uncovered cell snaps to
+    the nearest uncovered cell centre (completion), the least new cells per metre the best
+    candidate must add for the set to be flown (0: any), whether some candidates lie on the
+    lap border (see ``EDGE_CANDIDATES``), and the rectangles of an entry into another
+    sub-region: the pooled blocks of one point per orbit go to them in turn (else all go to
+    ``rect``), and only candidates whose straight leg lies in the free region may be flown;
+    ``keyed``: the candidate flown is the rule's choice among those of one of them, drawn
+    uniformly with the key among those with a leg that may be flown (else among all);
+    ``accept_share``: the share of the best score a candidate needs to be acceptable, if not
+    the policy's (see ``NARROW_SWATHS``)."""
 
     rect: Rect
     margin: float
@@ -425,12 +428,12 @@ class GuidedPolicy:
         self.previous = None
         self._fly(start)
 
-    def place(self, states: np.ndarray, draw: Draw) -> np.ndarray:
+    def place(self, states: np.ndarray, draw: Draw, start: Point) -> np.ndarray:
         """Torus states (n, 2) as candidate waypoints of ``draw``: the arcsine warp (the
         waypoints crowd towards the edges, as in Li et al.), Eq. 3's affine map onto the
         rectangle shrunk by the draw's margin (a collapsed side has scale 0, so the
         candidates lie on its centre line) and, in the completion, the snap to the nearest
-        uncovered cell centre."""
+        uncovered cell centre of those whose leg from ``start`` covers nothing."""
         raw = states
         if self.warp:
             states = np.pi * (1.0 - np.cos(states / 2.0))
@@ -442,7 +445,7 @@ class GuidedPolicy:
             affine = AffineMap.onto(interior(rect, draw.margin))
             points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
             if draw.snap:
-                points[mine] = self._snap(rect, points[mine])
+                points[mine] = self._snap(rect, start, points[mine])
         if draw.edges and self.edge_candidates and not self._lapped_rect(draw.rect):
             position = np.arange(len(points)) % len(self.orbits.states)
             on_edge = position < self.edge_candidates
@@ -484,22 +487,27 @@ class GuidedPolicy:
         near = np.abs([v - t.v0, u - t.u1, v - t.v1, u - t.u0]) < 1e-6
         return int(np.argmax(near)) if near.any() else None
 
-    def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
-        """The uncovered cell centre of ``rect`` nearest to each point."""
+    def _snap(self, rect: Rect, start: Point, points: np.ndarray) -> np.ndarray:
+        """Each point whose leg from ``start`` covers no new cell moved to the uncovered
+        cell centre of ``rect`` nearest to it; the others as they are."""
         j, i = np.nonzero(self._cells(rect))
-        if not len(i):
+        idle = self.raster.gains(start, points) == 0 if len(points) else np.zeros(0, bool)
+        if not len(i) or not idle.any():
             return points
         r = self.raster.grid.resolution_m
         centres = np.column_stack([rect.u0 + (i + 0.5) * r, rect.v0 + (j + 0.5) * r])
-        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
-                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
-        return centres[nearest]
+        moved = points[idle]
+        nearest = np.argmin(np.hypot(centres[None, :, 0] - moved[:, None, 0],
+                                     centres[None, :, 1] - moved[:, None, 1]), axis=1)
+        points = points.copy()
+        points[idle] = centres[nearest]
+        return points
 
     def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The next keyed candidates (``pooled`` steps of every orbit), their scores and
         their new cells per metre."""
         states = np.vstack([self.orbits.advance() for _ in range(draw.pooled)])
-        points = self.place(states, draw)
+        points = self.place(states, draw, self.last)
         return points, *self.scored(draw, self.last, points)
 
     def scored(self, draw: Draw, start: Point, points: np.ndarray
@@ -547,7 +555,7 @@ class GuidedPolicy:
         k = len(self.orbits.states) * draw.pooled
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
-            points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw)
+            points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw, start)
             score, per_metre = (r.reshape(sets, k) for r in self.scored(draw, start, points))
             if draw.keyed:
                 score = self._one_target(draw, score, rng.uniform(size=sets))
@@ -704,11 +712,14 @@ class GuidedPolicy:
         only candidates whose leg lies in the grid's exact free region (the set the safety
         gate measures) may be flown. Moving on, one of the stops they reach is drawn
         uniformly with the key and the rule chooses among its candidates: which stop comes
-        next is as secret as where in it. ``completing``, the candidates snap to uncovered
-        cells and the rule chooses among all of them: a keyed stop there made the
+        next is as secret as where in it. ``completing``, the candidates go anywhere in
+        their sub-region but ``INSET_M`` from its sides (a leg ending on a side that borders
+        the margin must not cross it once mission items round it), those whose leg covers
+        nothing snap to uncovered cells, and the rule chooses among all of them: a keyed
+        stop there made the
         completion wander (99 % coverage on missions/farm at 3.4-3.7 A/w instead of 3.1,
         bench/predictability.py). When no leg is free it returns no point."""
-        inset = 0.0 if completing else ENTRY_INSET_SWATHS * 2 * self.margin
+        inset = INSET_M if completing else ENTRY_INSET_SWATHS * 2 * self.margin
         draws = COMPLETION_DRAWS if completing else ENTRY_DRAWS
         draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,
                     targets=tuple(rects), keyed=not completing,

@@ -302,9 +302,13 @@ def test_transition_steps_range_over_the_whole_zone():
     assert steps[:, 1].std() > 0.3
 
 
-def test_the_completion_snaps_to_uncovered_cells_of_the_offered_subregions(monkeypatch):
-    """Each completion waypoint is an uncovered cell centre of one of the sub-regions
-    offered, chosen by the steered rule: it covers at least that cell, so the phase ends."""
+def test_every_completion_leg_covers_new_cells_and_ends_where_it_was_drawn_if_it_can(
+        monkeypatch):
+    """Each completion waypoint lies in one of the sub-regions offered and its leg covers
+    at least one more cell, so the phase ends. A leg that crosses a gap ends where its
+    candidate was drawn (past the gap, at a keyed point); only a candidate whose leg covers
+    nothing snaps to an uncovered cell centre. Snapping every one put each waypoint on a
+    gap's cell, which an observer who knows the coverage finds within a few metres."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
     policy.begin((50.0, 50.0))
@@ -312,17 +316,32 @@ def test_the_completion_snaps_to_uncovered_cells_of_the_offered_subregions(monke
     original = policy._draw
     monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
     halves = [Rect(0, 0, 50, 100), Rect(50, 0, 100, 100)]
-    landed = set()
+    landed, centres = set(), 0
     while any(policy.has_gaps(r) for r in halves):
         covered = policy.raster.covered_cells
-        which, point = policy.enter([r for r in halves if policy.has_gaps(r)], policy.last,
-                                    True)
+        offered = [r for r in halves if policy.has_gaps(r)]
+        which, point = policy.enter(offered, policy.last, True)
         u, v = point[0]
-        assert (u % 1.0, v % 1.0) == (0.5, 0.5) and policy.raster.covered_cells > covered
-        landed.add(which)
+        assert offered[which].contains(u, v) and policy.raster.covered_cells > covered
+        centres += (u % 1.0, v % 1.0) == (0.5, 0.5)
+        landed.add(halves.index(offered[which]))
     assert policy.raster.fraction == 1.0 and landed == {0, 1}
+    assert 0 < centres < len(drawn)
     assert all(d.snap and d.pooled == COMPLETION_DRAWS * len(d.targets)
-               and d.margin == 0.0 for d in drawn)
+               and d.margin == INSET_M for d in drawn)
+
+
+def test_a_completion_candidate_snaps_only_if_its_leg_covers_nothing():
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
+    policy.begin((50.0, 10.0))
+    policy._fly((50.0, 90.0))  # a covered strip 5 m wide along u = 50
+    points = np.array([[50.0, 60.0], [80.0, 60.0]])  # a leg within the strip; one across
+    assert (policy.raster.gains(policy.last, points) > 0).tolist() == [False, True]
+    snapped, kept = policy._snap(Rect(0, 0, 100, 100), policy.last, points)
+    assert (snapped % 1.0 == 0.5).all() and math.dist(snapped, (50.0, 60.0)) < 4.0
+    assert policy.raster.gains(policy.last, snapped[None])[0] > 0
+    assert kept.tolist() == [80.0, 60.0]
 
 
 def test_the_completion_offers_the_gaps_nearest_to_the_drone(monkeypatch):
@@ -412,7 +431,8 @@ def test_edge_candidates_lie_on_the_lap_border_one_on_the_current_side():
     policy.begin((2.5, 40.0))  # on the left side of the lap rectangle (2.5 m inside)
     draw = Draw(Rect(0, 0, 100, 100), 2.5, edges=True)
     border = shapely.box(2.5, 2.5, 97.5, 97.5).boundary
-    sets = policy.place(np.random.default_rng(0).uniform(0, 2 * np.pi, (40, 2)), draw)
+    sets = policy.place(np.random.default_rng(0).uniform(0, 2 * np.pi, (40, 2)), draw,
+                        policy.last)
     for first, *others in sets.reshape(10, 4, 2):
         assert first[0] == pytest.approx(2.5) and 2.5 <= first[1] <= 97.5
         assert all(border.distance(shapely.Point(*p)) > 1e-6 for p in others)
@@ -427,7 +447,7 @@ def test_edge_candidates_keep_off_a_side_shared_with_a_neighbour():
     policy.begin((50.0, 50.0))
     rect = Rect(0, 0, 50, 100)  # its right side borders free cells
     points = policy.place(np.random.default_rng(1).uniform(0, 2 * np.pi, (400, 2)),
-                          Draw(rect, 2.5, edges=True))
+                          Draw(rect, 2.5, edges=True), policy.last)
     assert points[:, 0].max() <= 50.0 - INSET_M + 1e-9
 
 

@@ -124,4 +124,14 @@ def test_a_field_of_corridors_says_so():
     assert square.predictability.corridor_share == 0.0
     text = predictability_text(p.predictability.as_dict())
     assert "100% of the free area lies in corridors" in text
-    assert "corridors" not in predictability_text(square.predictability.as_dict())
+    assert "corridors under" not in predictability_text(square.predictability.as_dict())
+
+
+def test_show_says_why_laps_can_be_foreseen():
+    """A lap's corners are known once it starts (its phase scores 0): the operator is told
+    so, and what flies none, wherever a plan laps."""
+    lapped = plan_field(SQUARE, PlanSettings(seed=1, **OPEN))
+    unlapped = plan_field(SQUARE, PlanSettings(seed=1, perimeter=False, **OPEN))
+    assert lapped.predictability.shares["lap"] > 0 == unlapped.predictability.shares["lap"]
+    assert "--stealth high flies none" in predictability_text(lapped.predictability.as_dict())
+    assert "laps" not in predictability_text(unlapped.predictability.as_dict())

@@ -98,7 +98,8 @@ def _read_report(folder: Path) -> dict[str, Any]:
 def predictability_text(score: dict[str, Any]) -> str:
     """The predictability block of a report in one line (see chaosmission.predictability);
     a reading without a value (a phase, or a field, where the blind guess is exact) shows
-    as a dash."""
+    as a dash. Where a phase cannot hide by its nature (corridors, laps) it says why, so
+    that a low figure is read as the field's, not as a fault."""
     def reading(value: float | None) -> str:
         return "-" if value is None else f"{value:.2f}"
 
@@ -108,6 +109,10 @@ def predictability_text(score: dict[str, Any]) -> str:
     corridors = score.get("corridor_area_share") or 0.0
     note = (f"; {corridors:.0%} of the free area lies in corridors under two swaths wide, "
             "which a path sweeps end to end with little room to hide") if corridors >= 0.25 else ""
+    if score["phases"]["lap"]["waypoint_share"]:
+        note += ("; laps sweep long corridors and the edge strips of wide sub-regions for the "
+                 "least path, and an observer who sees one start knows its corners "
+                 "(--stealth high flies none, for more path per coverage)")
     return (f"unpredictability: {reading(score['all'])} of the blind guess's error over "
             f"waypoints, {reading(score['timed'])} over flight time (1 = the observer learns "
             f"nothing; {score['waypoints_guessed']} of {score['waypoints']} waypoints "
