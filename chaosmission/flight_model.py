@@ -353,10 +353,11 @@ class FlightModel:
         reaches = needed(high, *legs) <= travel
         # Only the legs too short for the cruise speed need their peak searched for.
         short = np.flatnonzero(~reaches)
-        some, travel_some = tuple(x[short] for x in legs), travel[short]
         low = entry.copy()
-        low[short] = _largest_not_over(lambda v: needed(v, *some) > travel_some,
-                                       entry[short], high[short])
+        if len(short):  # the search costs its halvings even over no legs
+            some, travel_some = tuple(x[short] for x in legs), travel[short]
+            low[short] = _largest_not_over(lambda v: needed(v, *some) > travel_some,
+                                           entry[short], high[short])
         peak = np.maximum(np.where(reaches, v_max, low), 1e-3)
         final = np.clip(switch, 1e-3, peak)
         braking = np.where(peak > final, (peak - final) / accel + b / (2.0 * accel)
