@@ -26,6 +26,7 @@ transitions. The trade-off: more candidates or laps cover faster but are easier 
     python bench/predictability.py --quick    # 3 seeds
     python bench/predictability.py --fields   # the issue's fields: square, paper_case,
                                               # farm, large (3 seeds, sampled), random-0..2
+    python bench/predictability.py --fields --stealth   # and --stealth low and high there
 
 Writes bench/out/predictability.csv (bench/out/predictability_fields.csv with --fields).
 """
@@ -137,6 +138,8 @@ def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES,
 
 
 FIELD_RUNS = [("paper", {}), ("uniform", {}), ("guided", {"candidates": DEFAULT_CANDIDATES})]
+STEALTH_RUNS = [("guided", {"candidates": DEFAULT_CANDIDATES, "stealth": level})
+                for level in STEALTH if level != "default"]
 RUNS = [("paper", {}), ("uniform", {})] + [
     ("guided", {"candidates": DEFAULT_CANDIDATES, "stealth": level}) for level in STEALTH] + [
     ("guided", {"candidates": m}) for m in (1, 2, 3, 6, 8)] + [
@@ -187,7 +190,25 @@ def measure(case, seeds: int, runs) -> list[dict]:
         print(f"  {name:18} {r['all']:5.2f} {r['timed']:5.2f} {phases} {med[0]:5.2f} "
               f"{med[1]:5.2f} {med[2]:5.2f}   ({time.perf_counter() - start:.0f} s)",
               flush=True)
+    for line in limits(corridors, rows):
+        print(f"  {line}")
     return rows
+
+
+def limits(corridors: float, rows: list[dict]) -> list[str]:
+    """What a field's figures cannot reach and why (issue 11: the bench says so for that
+    field): the phases that no choice rule can hide, with their share and score."""
+    notes = []
+    if corridors >= 0.25:
+        notes.append(f"{corridors:.0%} of the free area is corridors under {CORRIDOR_SWATHS:g} "
+                     "swaths wide, swept end to end with nothing to hide in")
+    for row in rows:
+        if row["method"].startswith("guided") and row["lap_share"] > 0:
+            notes.append(f"{row['method']}: laps are {row['lap_share']:.0%} of the waypoints "
+                         f"and score {row['lap']:.2f} (their corners are known once a lap "
+                         "starts); --stealth high flies none (its row, with --stealth, shows "
+                         "what that costs in path)")
+    return notes
 
 
 def field_cases(quick: bool) -> list:
@@ -206,6 +227,9 @@ def main() -> None:
                         help="the square, missions/paper_case, farm and large and three random "
                              "fields (the baselines and the default) instead of the square's "
                              "trade-off curve")
+    parser.add_argument("--stealth", action="store_true",
+                        help="with --fields: also --stealth low and high on every field (what "
+                             "each preset costs in coverage per metre there)")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per field")
     parser.add_argument("--csv", default=None, help="where to write the table")
     args = parser.parse_args()
@@ -213,7 +237,8 @@ def main() -> None:
     csv_path = args.csv or str(REPO / "bench" / "out" / name)
     seeds = args.seeds or (3 if args.quick else 12)
     if args.fields:
-        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" else seeds, FIELD_RUNS)
+        runs = FIELD_RUNS + (STEALTH_RUNS if args.stealth else [])
+        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" else seeds, runs)
                 for c in field_cases(args.quick)]
     else:
         jobs = [(square_case(), seeds, RUNS)]

@@ -78,12 +78,13 @@ safety zones and transitions of at most two steps:
   the safety argument is unchanged.
 * ``until_coverage`` stops the loops once the coverage of the free cells reaches it; the
   completion phase then flies to the gaps: each waypoint is an entry (see above) whose
-  candidates stay where they were drawn if their leg crosses an uncovered cell, and
+  candidates stay where they were drawn if their leg's swath covers an uncovered cell, and
   otherwise snap to the uncovered cell centre nearest to them, so every leg covers at
   least one more cell (100 % in finite length) and both the gap filled next and where the
   leg ends stay secret. Snapping every candidate put the waypoint on a gap's cell, which
   an observer who knows the coverage finds within a few metres (the random fields'
-  completion at 0.6-1.0 of the blind guess; 1.1-1.7 with legs that end past the gap).
+  completion at 0.73-1.04 of the blind guess, 1.10-1.47 with legs that end where they
+  were drawn; bench/predictability.py --fields, 12 seeds).
 """
 
 from __future__ import annotations
@@ -171,7 +172,7 @@ Point = tuple[float, float]
 @dataclass(frozen=True)
 class Draw:
     """What a set of candidates is drawn for: the rectangle and its inset, how many draws of
-    every orbit are pooled, whether a candidate whose leg crosses no uncovered cell snaps to
+    every orbit are pooled, whether a candidate whose leg covers no uncovered cell snaps to
     the nearest uncovered cell centre (completion), the least new cells per metre the best
     candidate must add for the set to be flown (0: any), whether some candidates lie on the
     lap border (see ``EDGE_CANDIDATES``), and the rectangles of an entry into another
@@ -716,9 +717,9 @@ class GuidedPolicy:
         their sub-region but ``INSET_M`` from its sides (a leg ending on a side that borders
         the margin must not cross it once mission items round it), those whose leg covers
         nothing snap to uncovered cells, and the rule chooses among all of them: a keyed
-        stop there made the
-        completion wander (99 % coverage on missions/farm at 3.4-3.7 A/w instead of 3.1,
-        bench/predictability.py). When no leg is free it returns no point."""
+        stop there made the completion wander (99 % coverage on missions/farm at 3.4-3.7
+        A/w instead of 3.1, bench/predictability.py). When no leg is free it returns no
+        point."""
         inset = INSET_M if completing else ENTRY_INSET_SWATHS * 2 * self.margin
         draws = COMPLETION_DRAWS if completing else ENTRY_DRAWS
         draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,

@@ -331,6 +331,21 @@ def test_every_completion_leg_covers_new_cells_and_ends_where_it_was_drawn_if_it
                and d.margin == INSET_M for d in drawn)
 
 
+def test_the_observer_snaps_from_the_point_it_guesses_from(monkeypatch):
+    """The observer's simulated completion draws decide which candidates snap from its own
+    view of the current point, as the planner does from the true one."""
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
+    policy.begin((50.0, 10.0))
+    seen = []
+    original = policy._snap
+    monkeypatch.setattr(policy, "_snap", lambda rect, start, points: seen.append(start)
+                        or original(rect, start, points))
+    draw = Draw(Rect(0, 0, 100, 100), INSET_M, snap=True, targets=(Rect(0, 0, 100, 100),))
+    policy.choices(draw, (20.0, 30.0), np.random.default_rng(0), 4)
+    assert seen and set(seen) == {(20.0, 30.0)}
+
+
 def test_a_completion_candidate_snaps_only_if_its_leg_covers_nothing():
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)

@@ -110,8 +110,8 @@ def predictability_text(score: dict[str, Any]) -> str:
     note = (f"; {corridors:.0%} of the free area lies in corridors under two swaths wide, "
             "which a path sweeps end to end with little room to hide") if corridors >= 0.25 else ""
     if score["phases"]["lap"]["waypoint_share"]:
-        note += ("; laps sweep long corridors and the edge strips of wide sub-regions for the "
-                 "least path, and an observer who sees one start knows its corners "
+        note += ("; laps sweep corridors and the edge strips of sub-regions for the least "
+                 "path, and an observer who sees one start knows its corners "
                  "(--stealth high flies none, for more path per coverage)")
     return (f"unpredictability: {reading(score['all'])} of the blind guess's error over "
             f"waypoints, {reading(score['timed'])} over flight time (1 = the observer learns "
