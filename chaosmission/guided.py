@@ -37,15 +37,14 @@ safety zones and transitions of at most two steps:
   With a coverage goal (``until_coverage``) the loops instead finish one pass: later loops
   visit only sub-regions with more than ``REVISIT_SHARE`` of their reachable cells
   uncovered, and the bar drops by ``BAR_DECAY`` per loop.
-* The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across (or
-  a corridor ``CORRIDOR_LAP_SWATHS`` long, see ``CORRIDOR_SWATHS``) flies one lap of its
-  rectangle, half a swath inside the sides that border blocked cells and on the sides
-  shared with free neighbours: the lap sweeps the edge strips (which straight legs between
-  interior points touch only at their ends) once, the chaotic legs do the rest. A smaller
-  sub-region gets no lap (its corners would be many of its waypoints, and an observer who
-  sees a lap start knows them); instead ``EDGE_CANDIDATES`` of every draw lie on that lap
-  rectangle's border, one of them on the side the drone is on, so that the choice rule can
-  sweep an edge strip when that pays.
+* The first visit in a pass of a sub-region at least ``LAP_MIN_SWATHS`` swaths across
+  flies one lap of its rectangle, half a swath inside the sides that border blocked cells
+  and on the sides shared with free neighbours: the lap sweeps the edge strips (which
+  straight legs between interior points touch only at their ends) once, the chaotic legs
+  do the rest. A smaller sub-region gets no lap (its corners would be many of its
+  waypoints, and an observer who sees a lap start knows them); instead ``EDGE_CANDIDATES``
+  of every draw lie on that lap rectangle's border, one of them on the side the drone is
+  on, so that the choice rule can sweep an edge strip when that pays.
 * The secret. Every orbit state comes from BLAKE2b used as a keyed pseudo-random function,
   keyed with the plan's seed (128 bits from ``secrets`` unless the operator gives one):
   ``state = PRF(key, counter)``. The orbits of candidates that are not flown are never
@@ -142,11 +141,14 @@ GUESS_ROUNDS = 8
 # (bench/predictability.py --fields, README).
 LAP_MIN_SWATHS = 12.0
 # A sub-region narrower than this many swaths is a corridor: a path there sweeps it end to
-# end whatever it does, with no room to hide where along it the drone goes next, so one at
-# least CORRIDOR_LAP_SWATHS long is lapped too: its lap is that sweep, the cheapest one
-# (chaotic legs bouncing along the ring of corridors of missions/paper_case took its 99 %
-# coverage from 2.2 to 3.6 A/w). Small sub-regions keep edge candidates instead: lapping
-# every one under two swaths made laps a quarter of the waypoints of the random fields.
+# end whatever it does, with little room to hide where along it the drone goes next (the
+# plan's score reports the share of the free area in corridors). Only with ``corridor_laps``
+# (--stealth low) is one at least CORRIDOR_LAP_SWATHS long lapped: a lap is its cheapest
+# sweep, but its corners are known once it starts. Lapped, missions/paper_case scored 0 of
+# the blind guess and the random fields' laps 0; chaotic legs score 0.30 there (random-0 and
+# random-1 0.70 -> 0.73 and 0.76 -> 0.80) for more path to 99 % (paper_case 3.34 A/w against
+# 2.22, within its 3.5 now that the completion's legs end where they were drawn; 90 % at
+# 1.93-2.14 against 2.02-2.05; bench/predictability.py --fields, bench/coverage.py).
 CORRIDOR_SWATHS = 2.0
 CORRIDOR_LAP_SWATHS = 6.0
 # In a sub-region narrower than this many swaths that is not lapped, and in the completion,
@@ -380,7 +382,7 @@ class GuidedPolicy:
                  accept_share: float = ACCEPT_SHARE,
                  flight_model: FlightModel | None = None,
                  lap_min_swaths: float = LAP_MIN_SWATHS,
-                 edge_candidates: int = EDGE_CANDIDATES) -> None:
+                 edge_candidates: int = EDGE_CANDIDATES, corridor_laps: bool = False) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
         if not 0 <= edge_candidates <= candidates:
@@ -401,8 +403,8 @@ class GuidedPolicy:
         self._loops = 0
         self.lap = perimeter
         self.lap_min_side = lap_min_swaths * swath_m
-        self.corridor_side = CORRIDOR_SWATHS * swath_m
-        self.corridor_lap_side = CORRIDOR_LAP_SWATHS * swath_m
+        self.corridor_lap = ((CORRIDOR_SWATHS * swath_m, CORRIDOR_LAP_SWATHS * swath_m)
+                             if corridor_laps else None)
         self.narrow_side = NARROW_SWATHS * swath_m
         self.loose_share = accept_share**2
         self.edge_candidates = edge_candidates
@@ -623,7 +625,8 @@ class GuidedPolicy:
     def _lapped_rect(self, rect: Rect) -> bool:
         """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS`` and ``CORRIDOR_SWATHS``)."""
         short, long = sorted((rect.width, rect.height))
-        corridor = short < self.corridor_side and long >= self.corridor_lap_side
+        corridor = self.corridor_lap is not None and (
+            short < self.corridor_lap[0] and long >= self.corridor_lap[1])
         return self.lap and (short >= self.lap_min_side or corridor)
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:

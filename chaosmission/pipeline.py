@@ -60,14 +60,15 @@ DEFAULT_N1 = 420
 MAX_LOOPS = 100_000
 # The guided settings each --stealth level stands for, along the trade-off between coverage
 # per metre and unpredictability that bench/predictability.py measures (README):
-# - low: a lap of every sub-region with room for one (the earlier default): the edge strips
-#   are swept once and cheaply, but on a field of many small sub-regions the laps' corners,
-#   which an observer can foresee, are a quarter of the waypoints;
+# - low: a lap of every sub-region with room for one and of every long corridor (the earlier
+#   default): the edge strips are swept once and cheaply, but on a field of many small
+#   sub-regions the laps' corners, which an observer can foresee, are a quarter of the
+#   waypoints;
 # - default: laps only where a sub-region is LAP_MIN_SWATHS swaths across, edge candidates
 #   elsewhere;
 # - high: no laps at all (about 10 % more path to 90 % on the square).
 STEALTH = {
-    "low": {"lap_min_swaths": 1.0, "edge_candidates": 0},
+    "low": {"lap_min_swaths": 1.0, "edge_candidates": 0, "corridor_laps": True},
     "default": {},
     "high": {"perimeter": False},
 }
@@ -86,9 +87,9 @@ class PlanSettings:
     earlier rule, kept for comparison in bench/coverage.py). ``score_predictability``: let
     the observer of :mod:`chaosmission.predictability` watch a sample of the waypoints
     while the guided method plans them, for the report. ``perimeter``,
-    ``lap_min_swaths`` and ``edge_candidates``: which sub-regions the guided method laps and
-    how many of its candidates lie on the edges of the others (:data:`STEALTH` names three
-    settings of them). ``tracking_allowance_m`` is
+    ``lap_min_swaths``, ``corridor_laps`` and ``edge_candidates``: which sub-regions the
+    guided method laps and how many of its candidates lie on the edges of the others
+    (:data:`STEALTH` names three settings of them). ``tracking_allowance_m`` is
     added to both margins while planning, for the vehicle's own excursion from the planned
     line (corner cutting and overshoot); the CLI sets it per firmware
     (``tracking_allowance``), the library leaves it at 0, so that a path is planned on the
@@ -101,6 +102,7 @@ class PlanSettings:
     perimeter: bool = True
     lap_min_swaths: float = LAP_MIN_SWATHS
     edge_candidates: int = EDGE_CANDIDATES
+    corridor_laps: bool = False
     until_coverage: float | None = None
     complete: bool | None = None
     k: float = DEFAULT_K
@@ -277,6 +279,7 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None
     options = {"accept_share": settings.accept_share,
                "lap_min_swaths": settings.lap_min_swaths,
                "edge_candidates": settings.edge_candidates,
+               "corridor_laps": settings.corridor_laps,
                "flight_model": settings.flight_model if settings.choose_by == "seconds"
                else None}
     if record is None:

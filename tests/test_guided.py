@@ -19,8 +19,6 @@ from chaosmission.errors import PlanningError
 from chaosmission.grid import rasterize
 from chaosmission.guided import (
     COMPLETION_DRAWS,
-    CORRIDOR_LAP_SWATHS,
-    CORRIDOR_SWATHS,
     LAP_MIN_SWATHS,
     CoverageRaster,
     Draw,
@@ -430,10 +428,8 @@ def test_only_subregions_many_swaths_across_are_lapped():
     p = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=5.0))
     lapped = {int(r) for r in p.path.region[p.path.kind == PERIMETER]}
     sides = {r.id: sorted((r.rect.width, r.rect.height)) for r in p.decomposition.subregions}
-    roomy = {r for r in lapped if sides[r][0] >= LAP_MIN_SWATHS * 5.0}
-    corridors = {r for r in lapped if sides[r][0] < CORRIDOR_SWATHS * 5.0
-                 and sides[r][1] >= CORRIDOR_LAP_SWATHS * 5.0}
-    assert roomy and lapped == roomy | corridors
+    roomy = {r for r in sides if sides[r][0] >= LAP_MIN_SWATHS * 5.0}
+    assert lapped and lapped <= roomy
     low = plan_field(FIELD_WITH_ZONES, PlanSettings(seed=6, until_coverage=0.95, swath_m=5.0,
                                                     **STEALTH["low"]))
     assert len({int(r) for r in low.path.region[low.path.kind == PERIMETER]}) > len(lapped)
@@ -484,18 +480,20 @@ def test_an_entry_flies_to_one_open_target_drawn_uniformly(u, open_targets):
     assert chosen == {opened[int(u * len(opened))]}
 
 
-def test_a_long_corridor_is_lapped_a_small_subregion_is_not():
-    """A corridor has nothing to hide in and its lap is its cheapest sweep; a small square
-    sub-region gets edge candidates, not a lap whose corners an observer knows."""
+def test_only_a_subregion_twelve_swaths_across_is_lapped():
+    """A lap's corners are known once it starts: a corridor or a small sub-region gets
+    edge candidates instead, and only --stealth low laps them."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(14), 4)
-    assert policy._lapped_rect(Rect(0, 0, 100, 8))  # 1.6 swaths wide, 20 long
-    assert not policy._lapped_rect(Rect(0, 0, 20, 8))  # a corridor, but short
+    low = GuidedPolicy(grid, 5.0, key_from_seed(14), 4, **STEALTH["low"])
+    for corridor in (Rect(0, 0, 100, 8), Rect(0, 0, 100, 4)):  # 1.6 and 0.8 swaths wide
+        assert not policy._lapped_rect(corridor) and low._lapped_rect(corridor)
+    assert not low._lapped_rect(Rect(0, 0, 20, 4))  # a corridor, but short
     assert not policy._lapped_rect(Rect(0, 0, 25, 25))  # 5 swaths: edge candidates
     assert not policy._lapped_rect(Rect(0, 0, 55, 200))  # 11 swaths: edge candidates
     assert policy._lapped_rect(Rect(0, 0, 60, 60))
     assert not GuidedPolicy(grid, 5.0, key_from_seed(14), 4, perimeter=False)._lapped_rect(
-        Rect(0, 0, 100, 8))
+        Rect(0, 0, 60, 60))
 
 
 def test_narrow_subregions_and_the_completion_accept_more_candidates():

@@ -92,9 +92,10 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help="guided: finish with a completion phase that covers every free cell "
                         "(in the last pass, with --loops)")
     g.add_argument("--stealth", choices=list(STEALTH), default="default",
-                   help="guided: low laps every sub-region with room for it (least path for "
-                        "coverage, but the laps' corners can be foreseen); default laps only "
-                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across (and long corridors); "
+                   help="guided: low laps every sub-region with room for it and every long "
+                        "corridor (least path for coverage, but the laps' corners can be "
+                        "foreseen); default laps only "
+                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across; "
                         "high flies no laps "
                         "(about 10 %% more path to 90 %% coverage; README, bench/"
                         "predictability.py)")
