@@ -230,7 +230,8 @@ def main() -> None:
     parser.add_argument("--stealth", action="store_true",
                         help="with --fields: also --stealth low and high on every field (what "
                              "each preset costs in coverage per metre there)")
-    parser.add_argument("--seeds", type=int, default=None, help="seeds per field")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help=f"seeds per field (missions/large too; else it runs {LARGE_SEEDS})")
     parser.add_argument("--csv", default=None, help="where to write the table")
     args = parser.parse_args()
     name = "predictability_fields.csv" if args.fields else "predictability.csv"
@@ -238,8 +239,8 @@ def main() -> None:
     seeds = args.seeds or (3 if args.quick else 12)
     if args.fields:
         runs = FIELD_RUNS + (STEALTH_RUNS if args.stealth else [])
-        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" else seeds, runs)
-                for c in field_cases(args.quick)]
+        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" and not args.seeds else seeds,
+                 runs) for c in field_cases(args.quick)]
     else:
         jobs = [(square_case(), seeds, RUNS)]
     rows = []
