@@ -62,6 +62,7 @@ from chaosmission.guided import (  # noqa: E402
 )
 from chaosmission.pipeline import STEALTH  # noqa: E402
 from chaosmission.predictability import (  # noqa: E402
+    CORRIDOR_NOTE_SHARE,
     NOISE_M,
     PHASES,
     ObservedGuided,
@@ -199,7 +200,7 @@ def limits(corridors: float, rows: list[dict]) -> list[str]:
     """What a field's figures cannot reach and why (issue 11: the bench says so for that
     field): the phases that no choice rule can hide, with their share and score."""
     notes = []
-    if corridors >= 0.25:
+    if corridors >= CORRIDOR_NOTE_SHARE:
         notes.append(f"{corridors:.0%} of the free area is corridors under {CORRIDOR_SWATHS:g} "
                      "swaths wide, swept end to end with nothing to hide in")
     for row in rows:

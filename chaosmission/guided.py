@@ -403,8 +403,9 @@ class GuidedPolicy:
         self._loops = 0
         self.lap = perimeter
         self.lap_min_side = lap_min_swaths * swath_m
-        self.corridor_lap = ((CORRIDOR_SWATHS * swath_m, CORRIDOR_LAP_SWATHS * swath_m)
-                             if corridor_laps else None)
+        self.corridor_laps = corridor_laps
+        self.corridor_side = CORRIDOR_SWATHS * swath_m
+        self.corridor_lap_side = CORRIDOR_LAP_SWATHS * swath_m
         self.narrow_side = NARROW_SWATHS * swath_m
         self.loose_share = accept_share**2
         self.edge_candidates = edge_candidates
@@ -494,8 +495,10 @@ class GuidedPolicy:
         """Each point whose leg from ``start`` covers no new cell moved to the uncovered
         cell centre of ``rect`` nearest to it; the others as they are."""
         j, i = np.nonzero(self._cells(rect))
-        idle = self.raster.gains(start, points) == 0 if len(points) else np.zeros(0, bool)
-        if not len(i) or not idle.any():
+        if not len(i) or not len(points):
+            return points
+        idle = self.raster.gains(start, points) == 0
+        if not idle.any():
             return points
         r = self.raster.grid.resolution_m
         centres = np.column_stack([rect.u0 + (i + 0.5) * r, rect.v0 + (j + 0.5) * r])
@@ -625,8 +628,8 @@ class GuidedPolicy:
     def _lapped_rect(self, rect: Rect) -> bool:
         """Whether ``rect`` gets a lap (see ``LAP_MIN_SWATHS`` and ``CORRIDOR_SWATHS``)."""
         short, long = sorted((rect.width, rect.height))
-        corridor = self.corridor_lap is not None and (
-            short < self.corridor_lap[0] and long >= self.corridor_lap[1])
+        corridor = (self.corridor_laps and short < self.corridor_side
+                    and long >= self.corridor_lap_side)
         return self.lap and (short >= self.lap_min_side or corridor)
 
     def perimeter(self, rect: Rect, point: Point) -> np.ndarray:

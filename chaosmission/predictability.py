@@ -42,6 +42,9 @@ from chaosmission.guided import CORRIDOR_SWATHS, CoverageRaster, Draw, GuidedPol
 NOISE_M = 1.0
 SAMPLES = 64
 PHASES = ("coverage", "transition", "lap", "completion")
+# A field with at least this share of its free area in corridors is said to be one (by
+# `chaosmission show` and bench/predictability.py), as what bounds its score.
+CORRIDOR_NOTE_SHARE = 0.25
 # A plan's own score guesses between this many and twice as many waypoints.
 REPORT_SAMPLE = 32
 

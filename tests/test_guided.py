@@ -303,8 +303,8 @@ def test_transition_steps_range_over_the_whole_zone():
 def test_every_completion_leg_covers_new_cells_and_ends_where_it_was_drawn_if_it_can(
         monkeypatch):
     """Each completion waypoint lies in one of the sub-regions offered and its leg covers
-    at least one more cell, so the phase ends. A leg that crosses a gap ends where its
-    candidate was drawn (past the gap, at a keyed point); only a candidate whose leg covers
+    at least one more cell, so the phase ends. A leg whose swath covers an uncovered cell
+    ends where its candidate was drawn (at a keyed point); only a candidate whose leg covers
     nothing snaps to an uncovered cell centre. Snapping every one put each waypoint on a
     gap's cell, which an observer who knows the coverage finds within a few metres."""
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)

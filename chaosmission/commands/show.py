@@ -18,6 +18,7 @@ import numpy as np
 
 from chaosmission.errors import FieldError
 from chaosmission.fence import fence_shapes
+from chaosmission.predictability import CORRIDOR_NOTE_SHARE
 from chaosmission.preflight import (
     bundle_needs,
     bundle_time,
@@ -108,7 +109,8 @@ def predictability_text(score: dict[str, Any]) -> str:
                        if entry["waypoint_share"])
     corridors = score.get("corridor_area_share") or 0.0
     note = (f"; {corridors:.0%} of the free area lies in corridors under two swaths wide, "
-            "which a path sweeps end to end with little room to hide") if corridors >= 0.25 else ""
+            "which a path sweeps end to end with little room to hide"
+            ) if corridors >= CORRIDOR_NOTE_SHARE else ""
     if score["phases"]["lap"]["waypoint_share"]:
         note += ("; laps sweep corridors and the edge strips of sub-regions for the least "
                  "path, and an observer who sees one start knows its corners "
