@@ -291,30 +291,101 @@ def _merge_pass(boxes: list[Box]) -> list[Box]:
 
 
 def largest_rectangle(mask: np.ndarray, min_side: int = 1) -> Box | None:
-    """The largest-area rectangle of True cells with both sides at least ``min_side``.
+    """The largest-area rectangle of True cells with both sides at least ``min_side``
+    (:class:`RectangleSearch` on ``mask``; None if there is none)."""
+    return RectangleSearch(mask, min_side).largest()
 
-    The histogram-stack method, one pass over the rows. It meets every maximal rectangle,
-    and a best rectangle with a minimum side can always be grown to a maximal one that
-    keeps it, so filtering the maximal ones by side is exact.
+
+class RectangleSearch:
+    """The largest-area rectangle of True cells with both sides at least ``min_side``, in a
+    mask that only loses cells: searched again after each loss without redoing the rows
+    the loss leaves alone.
+
+    The histogram-stack method on each row (the bottom row of a rectangle). It meets every
+    maximal rectangle, and a best rectangle with a minimum side can always be grown to a
+    maximal one that keeps it, so filtering the maximal ones by side is exact. Each row's
+    best is bounded from above by its runs of non-zero heights (run length times tallest
+    bar), and rows are searched in order of that bound until no bound can beat the best
+    found: most rows are never searched. A row's best is kept until its heights change.
+    Ties go to the topmost row, then the first rectangle its stack closes, as in one pass
+    over the rows from the top.
     """
-    rows, cols = mask.shape
-    heights = np.zeros(cols + 1, dtype=np.int64)
+
+    def __init__(self, mask: np.ndarray, min_side: int) -> None:
+        self.mask = mask.copy()
+        self.min_side = min_side
+        self.heights = _heights(self.mask)
+        self.bound = _row_bounds(self.heights, min_side)
+        self.searched: dict[int, tuple[int, Box | None]] = {}
+
+    def largest(self) -> Box | None:
+        """The best rectangle (i0, j0, i1, j1) now, None if no rectangle is large enough."""
+        rows = len(self.bound)
+        best, best_area, best_row = None, 0, rows
+        for j in np.lexsort((np.arange(rows), -self.bound)).tolist():
+            bound = int(self.bound[j])
+            if bound == 0 or bound < best_area:
+                break
+            if bound == best_area and j > best_row:
+                continue  # can only tie, and a higher row has won the tie already
+            if j not in self.searched:
+                self.searched[j] = _row_best(self.heights[j].tolist(), j, self.min_side)
+                self.bound[j] = self.searched[j][0]  # exact from now on
+            area, box = self.searched[j]
+            if area > best_area or (area == best_area and j < best_row):
+                best, best_area, best_row = box, area, j
+        return best
+
+    def remove(self, j0: int, j1: int, i0: int, i1: int) -> None:
+        """Take rows j0:j1, columns i0:i1 out of the mask."""
+        self.mask[j0:j1, i0:i1] = False
+        heights = _heights(self.mask)
+        changed = np.flatnonzero((heights != self.heights).any(axis=1))
+        self.heights = heights
+        for j in changed.tolist():
+            self.searched.pop(j, None)
+        self.bound[changed] = _row_bounds(heights[changed], self.min_side)
+
+
+def _heights(mask: np.ndarray) -> np.ndarray:
+    """Per cell, how many True cells end there going down its column (0 on a False)."""
+    above = np.arange(mask.shape[0])[:, None]
+    return above - np.maximum.accumulate(np.where(mask, -1, above), axis=0)
+
+
+def _row_bounds(heights: np.ndarray, min_side: int) -> np.ndarray:
+    """Per row, the largest run length times its tallest bar, over the runs of non-zero
+    heights both at least ``min_side``: no rectangle with that bottom row is larger."""
+    rows, cols = heights.shape
+    padded = np.zeros((rows, cols + 1), dtype=np.int64)
+    padded[:, :cols] = heights
+    flat = padded.ravel()
+    on = flat > 0
+    starts = np.flatnonzero(on & ~np.concatenate(([False], on[:-1])))
+    bound = np.zeros(rows, dtype=np.int64)
+    if len(starts):
+        tallest = np.maximum.reduceat(flat, starts)
+        width = np.add.reduceat(on, starts)
+        roomy = (tallest >= min_side) & (width >= min_side)
+        np.maximum.at(bound, starts // (cols + 1), np.where(roomy, tallest * width, 0))
+    return bound
+
+
+def _row_best(heights: list[int], j: int, min_side: int) -> tuple[int, Box | None]:
+    """The largest rectangle with bottom row ``j`` over these heights (area, box): the
+    first one the stack closes among the largest."""
     best, best_area = None, 0
-    for j in range(rows):
-        heights[:cols] = np.where(mask[j], heights[:cols] + 1, 0)
-        if heights[:cols].max(initial=0) * cols <= best_area:
-            continue
-        stack: list[int] = []
-        h = heights.tolist()
-        for i in range(cols + 1):
-            while stack and h[stack[-1]] >= h[i]:
-                height = h[stack.pop()]
-                left = stack[-1] + 1 if stack else 0
-                width = i - left
-                if height * width > best_area and min(height, width) >= min_side:
-                    best_area, best = height * width, (left, j - height + 1, i, j + 1)
-            stack.append(i)
-    return best
+    h = [*heights, 0]
+    stack: list[int] = []
+    for i in range(len(h)):
+        while stack and h[stack[-1]] >= h[i]:
+            height = h[stack.pop()]
+            left = stack[-1] + 1 if stack else 0
+            width = i - left
+            if height * width > best_area and min(height, width) >= min_side:
+                best_area, best = height * width, (left, j - height + 1, i, j + 1)
+        stack.append(i)
+    return best_area, best
 
 
 # Coarse cells for the largest-rectangle search: a block is free when all its cells are.
@@ -335,16 +406,15 @@ def largest_first(free: np.ndarray, min_cells: int, max_block: int | None = None
     block = min(block, max_block) if max_block else block
     crow, ccol = rows // block, cols // block
     coarse = free[:crow * block, :ccol * block].reshape(crow, block, ccol, block).all(axis=(1, 3))
-    taken = np.zeros_like(free)
+    rest = free.copy()
     boxes: list[Box] = []
-    min_coarse = max(1, int(np.ceil(min_cells / block)))
-    while (found := largest_rectangle(coarse, min_coarse)) is not None:
-        box = _grow(tuple(v * block for v in found), free & ~taken)
-        taken[box[1]:box[3], box[0]:box[2]] = True
-        coarse &= ~taken[:crow * block, :ccol * block].reshape(
-            crow, block, ccol, block).any(axis=(1, 3))
+    search = RectangleSearch(coarse, max(1, int(np.ceil(min_cells / block))))
+    while (found := search.largest()) is not None:
+        i0, j0, i1, j1 = box = _grow(tuple(v * block for v in found), rest)
+        rest[j0:j1, i0:i1] = False
+        # The blocks the box touches are no longer free.
+        search.remove(j0 // block, -(-j1 // block), i0 // block, -(-i1 // block))
         boxes.append(box)
-    rest = free & ~taken
     if block > 1:
         return boxes + _search_pieces(rest, min_cells, block // 2)
     leftovers = min((chain_equal_runs(rest), _transpose(chain_equal_runs(rest.T))), key=len)

@@ -119,6 +119,24 @@ def test_largest_rectangle_is_the_largest(free):
             assert best * (b - a) <= area
 
 
+@settings(max_examples=60, deadline=None)
+@given(masks, st.integers(1, 4), st.integers(0, 2**32 - 1))
+def test_rectangle_search_after_removals_is_a_fresh_search(free, min_side, seed):
+    """largest_first takes rectangle after rectangle from one search: what it keeps of the
+    rows a removal left alone must give what a search of the mask as it is now gives."""
+    from chaosmission.decomposition import RectangleSearch, largest_rectangle
+
+    rng = np.random.default_rng(seed)
+    search, mask = RectangleSearch(free, min_side), free.copy()
+    rows, cols = free.shape
+    for _ in range(6):
+        assert search.largest() == largest_rectangle(mask, min_side)
+        j0, i0 = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        j1, i1 = j0 + int(rng.integers(1, 6)), i0 + int(rng.integers(1, 6))
+        search.remove(j0, j1, i0, i1)
+        mask[j0:j1, i0:i1] = False
+
+
 def test_best_prefers_roomy_rectangles_on_slanted_fields():
     free = np.zeros((60, 80), dtype=bool)
     for j in range(60):
