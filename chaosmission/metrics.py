@@ -160,8 +160,8 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) 
     length = float(legs.sum())
     in_transition = path.kind[1:] == TRANSITION
     free_cells = int(grid.free.sum())
-    first = first_cover_leg(grid, uv, swath_m)
-    covered = int((first >= 0).sum())
+    passes = swath_passes(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)
+    covered = int((passes.first >= 0).sum())
     visits = visit_counts(grid, uv, swath_m)
     mean = visits.mean() if len(visits) else 0.0
     return Metrics(
@@ -176,7 +176,7 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) 
         max_transition_steps=path.max_transition_steps,
         transition_share=float(legs[in_transition].sum() / length) if length else 0.0,
         completion_length_m=float(legs[path.kind[1:] == COMPLETION].sum()),
-        surveillance=surveillance(grid, uv, swath_m, model, first),
+        surveillance=_surveillance(grid, uv, passes),
     )
 
 
@@ -184,17 +184,37 @@ def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     """Per free cell, the index of the first leg whose swath covers its centre (-1: never).
 
     Returns a (rows, columns) array; blocked cells are -1 too. A path of one point is one
-    leg of length 0. Legs go through :func:`capsule_cells` in order, in batches, so the
-    first time a cell appears is its first leg.
+    leg of length 0.
     """
+    first = np.full(grid.free.size, -1, dtype=np.int32)
+    for cell, leg, head in _sorted_batches(grid, uv, swath_m):
+        _note_first(first, cell[head], leg[head])
+    return _first_on_free(first, grid)
+
+
+def _sorted_batches(grid: Grid, uv: np.ndarray, swath_m: float
+                    ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`swath_batches` of the polyline (a path of one point is one leg of length 0),
+    each batch sorted by cell, then leg: (cell, leg, whether it is its cell's first)."""
     uv = np.asarray(uv, float).reshape(-1, 2)
     if len(uv) == 1:
         uv = np.vstack([uv, uv])
-    first = np.full(grid.free.size, -1, dtype=np.int32)
     for leg, cell in swath_batches(grid, uv, swath_m):
-        cells, where = np.unique(cell, return_index=True)
-        fresh = first[cells] < 0
-        first[cells[fresh]] = leg[where[fresh]]
+        order = np.lexsort((leg, cell))
+        cell, leg = cell[order], leg[order]
+        head = np.ones(len(cell), dtype=bool)
+        head[1:] = cell[1:] != cell[:-1]
+        yield cell, leg, head
+
+
+def _note_first(first: np.ndarray, cells: np.ndarray, legs: np.ndarray) -> None:
+    """Record ``legs`` as the first cover of ``cells`` (distinct) that have none yet:
+    batches come in leg order, so the first batch to reach a cell holds its first leg."""
+    fresh = first[cells] < 0
+    first[cells[fresh]] = legs[fresh]
+
+
+def _first_on_free(first: np.ndarray, grid: Grid) -> np.ndarray:
     first[~grid.free.ravel()] = -1
     return first.reshape(grid.shape)
 
@@ -243,39 +263,54 @@ class Surveillance:
     coverage_curve: tuple[float, ...]
 
 
-def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, model: FlightModel,
-                 first: np.ndarray | None = None) -> Surveillance:
+def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, model: FlightModel
+                 ) -> Surveillance:
     """Revisit intervals, the largest never-covered patch and the coverage curve (coverage
-    after each tenth of the path's length); ``first`` is :func:`first_cover_leg`'s result
-    when the caller has it already."""
+    after each tenth of the path's length)."""
     uv = np.asarray(uv, float)
-    first = first_cover_leg(grid, uv, swath_m) if first is None else first
-    gap_labels, count = label_pieces(grid.free & (first < 0))
+    return _surveillance(grid, uv, swath_passes(grid, uv, swath_m,
+                                                cumulative_time(uv, model) / 60.0))
+
+
+def _surveillance(grid: Grid, uv: np.ndarray, passes: SwathPasses) -> Surveillance:
+    gap_labels, count = label_pieces(grid.free & (passes.first < 0))
     largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
     cum = cumulative_length(uv)
-    mean, worst, revisited = _revisits(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)
-    first = first[grid.free]
-    reached = np.where(first >= 0, cum[np.minimum(np.maximum(first, 0) + 1, len(cum) - 1)],
-                       np.inf)
-    curve = tuple(float((reached <= cum[-1] * k / 10).mean()) for k in range(1, 11))
-    return Surveillance(mean, worst, revisited, largest * grid.cell_area_m2, curve)
+    first = passes.first[grid.free]
+    # Cells reached by the end of each leg; a cell counts once its first leg is flown.
+    per_leg = np.bincount(first[first >= 0], minlength=len(cum) - 1)
+    reached_at = cum[np.minimum(np.arange(len(per_leg)) + 1, len(cum) - 1)]
+    curve = tuple(float(per_leg[reached_at <= cum[-1] * k / 10].sum() / len(first))
+                  for k in range(1, 11))
+    return Surveillance(passes.revisit_mean_min, passes.revisit_max_min,
+                        passes.cells_revisited_share, largest * grid.cell_area_m2, curve)
 
 
-def _revisits(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
-              ) -> tuple[float | None, float | None, float]:
-    """(mean over cells of their mean revisit interval, largest interval, share of free
-    cells passed over at least twice), streaming the legs in batches."""
+@dataclass(frozen=True)
+class SwathPasses:
+    """What one stream of a path's swath cells gives: each cell's first leg
+    (:func:`first_cover_leg`) and the revisit figures of :class:`Surveillance`."""
+
+    first: np.ndarray
+    revisit_mean_min: float | None
+    revisit_max_min: float | None
+    cells_revisited_share: float
+
+
+def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
+                 ) -> SwathPasses:
+    """First cover leg per cell, and (mean over cells of their mean revisit interval,
+    largest interval, share of free cells passed over at least twice), ``minutes`` being
+    the modelled time at each point, streaming the legs in batches."""
     cells = grid.free.size
+    first = np.full(cells, -1, dtype=np.int32)
     last_leg = np.full(cells, -2, dtype=np.int32)
     last_pass = np.full(cells, np.nan)
     total = np.zeros(cells)
     gaps = np.zeros(cells, dtype=np.int32)
     worst = np.zeros(cells)
-    for leg, cell in swath_batches(grid, uv, swath_m):
-        order = np.lexsort((leg, cell))
-        cell, leg = cell[order], leg[order]
-        head = np.ones(len(cell), dtype=bool)
-        head[1:] = cell[1:] != cell[:-1]
+    for cell, leg, head in _sorted_batches(grid, uv, swath_m):
+        _note_first(first, cell[head], leg[head])
         previous = np.empty_like(leg)
         previous[1:] = leg[:-1]
         previous[head] = last_leg[cell[head]]
@@ -288,9 +323,7 @@ def _revisits(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         before[first_of_cell] = last_pass[pass_cell[first_of_cell]]
         interval = pass_time - before
         known = ~np.isnan(interval)
-        np.add.at(total, pass_cell[known], interval[known])
-        np.add.at(gaps, pass_cell[known], 1)
-        np.maximum.at(worst, pass_cell[known], interval[known])
+        _accumulate(total, gaps, worst, pass_cell[known], interval[known])
         tail = np.ones(len(cell), dtype=bool)
         tail[:-1] = cell[1:] != cell[:-1]
         last_leg[cell[tail]] = leg[tail]
@@ -299,7 +332,27 @@ def _revisits(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         last_pass[pass_cell[pass_tail]] = pass_time[pass_tail]
     free = grid.free.ravel()
     seen = free & (gaps > 0)
+    first = _first_on_free(first, grid)
     if not seen.any():
-        return None, None, 0.0
-    return (float((total[seen] / gaps[seen]).mean()), float(worst[seen].max()),
-            float(seen.sum() / free.sum()))
+        return SwathPasses(first, None, None, 0.0)
+    return SwathPasses(first, float((total[seen] / gaps[seen]).mean()),
+                       float(worst[seen].max()), float(seen.sum() / free.sum()))
+
+
+def _accumulate(total: np.ndarray, count: np.ndarray, worst: np.ndarray, cells: np.ndarray,
+                values: np.ndarray) -> None:
+    """Add ``values`` to ``total``, one to ``count`` and the largest to ``worst`` at
+    ``cells`` (ascending, repeats allowed): np.add.at's sums in its order, a value at a
+    time per cell, without its cost (a tenth of a second per million values)."""
+    if not len(cells):
+        return
+    head = np.ones(len(cells), dtype=bool)
+    head[1:] = cells[1:] != cells[:-1]
+    starts = np.flatnonzero(head)
+    owners = cells[starts]
+    count[owners] += np.diff(np.append(starts, len(cells))).astype(count.dtype)
+    worst[owners] = np.maximum(worst[owners], np.maximum.reduceat(values, starts))
+    rank = np.arange(len(cells)) - starts[np.cumsum(head) - 1]
+    for k in range(int(rank.max()) + 1):
+        at = rank == k
+        total[cells[at]] += values[at]
