@@ -546,15 +546,20 @@ class _Simplifier:
         return sum(len(ring) for ring in self.rings)
 
     def run(self, source: str) -> None:
-        """Simplify until the rings fit, or raise a FieldError if no step is left."""
-        while self.total() > self.max_items:
+        """Simplify until the rings fit, or raise a FieldError if no step is left (the
+        count is taken again only when a step changed a ring: most queued steps are
+        stale)."""
+        total = self.total()
+        while total > self.max_items:
             if self.heap:
-                self._try(heapq.heappop(self.heap))
-            elif not self._fallback():
+                changed = self._try(heapq.heappop(self.heap))
+            elif not (changed := self._fallback()):
                 raise FieldError(
-                    f"{source}: fence still needs {self.total()} items after simplifying; "
+                    f"{source}: fence still needs {total} items after simplifying; "
                     f"the vehicle stores {self.max_items}"
                 )
+            if changed:
+                total = self.total()
 
     def _queue_ring(self, index: int) -> None:
         """Queue candidate steps for every vertex of a ring."""
@@ -593,17 +598,18 @@ class _Simplifier:
             return float(region.area)
         return float(self.free.intersection(region).area)
 
-    def _try(self, step: _Candidate) -> None:
-        """Apply a queued step if it is still current and keeps the ring conservative."""
+    def _try(self, step: _Candidate) -> bool:
+        """Apply a queued step if it is still current and keeps the ring conservative
+        (whether it did)."""
         ring = self.rings[step.ring]
         if step.v not in ring.xy or ring.version[step.v] != step.version or len(ring) <= 3:
-            return
+            return False
         if step.point is None:
             coords = ring.without([step.v], None, None)
         else:
             coords = ring.without([step.v, ring.next[step.v]], ring.prev[step.v], step.point)
         if not ring.accepts(coords):
-            return
+            return False
         anchor = ring.prev[step.v]
         if step.point is None:
             ring.remove(step.v)
@@ -612,6 +618,7 @@ class _Simplifier:
         for v in ring.neighbourhood(anchor):
             ring.version[v] += 1
             self._queue_vertex(step.ring, v)
+        return True
 
     def _fallback(self) -> bool:
         """Replace the exclusion whose outline shortcut loses least free area per vertex."""

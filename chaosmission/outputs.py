@@ -36,13 +36,14 @@ class OutputError(ChaosmissionError):
     exit_code = 2
 
 
-def rect_lonlat(plan: Plan, rect: Rect) -> shapely.Polygon:
-    """A grid-frame rectangle as a lon/lat polygon."""
-    corners = np.array([(rect.u0, rect.v0), (rect.u1, rect.v0), (rect.u1, rect.v1),
-                        (rect.u0, rect.v1)])
-    x, y = plan.grid.to_local(corners[:, 0], corners[:, 1])
+def rects_lonlat(plan: Plan, rects: list[Rect]) -> np.ndarray:
+    """Grid-frame rectangles as lon/lat polygons (an array of them), projected at once."""
+    bounds = np.array([(r.u0, r.v0, r.u1, r.v1) for r in rects], float).reshape(-1, 4)
+    u = bounds[:, [0, 2, 2, 0]].ravel()
+    v = bounds[:, [1, 1, 3, 3]].ravel()
+    x, y = plan.grid.to_local(u, v)
     lon, lat = plan.local.frame.to_geo(x, y)
-    return shapely.Polygon(np.column_stack([lon, lat]))
+    return shapely.polygons(np.column_stack([lon, lat]).reshape(-1, 4, 2))
 
 
 def safety_zones(plan: Plan) -> list[SafetyZone]:
@@ -141,18 +142,31 @@ def path_geojson(plan: Plan) -> dict:
                        "length_m": plan.metrics.path_length_m, "seed": str(plan.seed)},
         "geometry": {"type": "LineString", "coordinates": np.round(plan.lonlat, 8).tolist()},
     }]
-    for r in plan.decomposition.subregions:
-        features.append(_polygon_feature(rect_lonlat(plan, r.rect), {"kind": "subregion",
-                                                                     "id": r.id}))
-    for k, z in enumerate(safety_zones(plan)):
-        features.append(_polygon_feature(rect_lonlat(plan, z.rect), {
-            "kind": "safety_zone", "id": k, "pair": list(z.pair), "host": z.host}))
+    zones = safety_zones(plan)
+    regions = plan.decomposition.subregions
+    polygons = _polygon_geometries(rects_lonlat(plan, [r.rect for r in regions]
+                                                + [z.rect for z in zones]))
+    properties = [{"kind": "subregion", "id": r.id} for r in regions] + [
+        {"kind": "safety_zone", "id": k, "pair": list(z.pair), "host": z.host}
+        for k, z in enumerate(zones)]
+    features += [{"type": "Feature", "properties": props, "geometry": geometry}
+                 for props, geometry in zip(properties, polygons, strict=True)]
     return {"type": "FeatureCollection", "features": features}
 
 
-def _polygon_feature(polygon: shapely.Polygon, properties: dict) -> dict:
-    geometry = mapping(shapely.set_precision(polygon, 1e-8))
-    return {"type": "Feature", "properties": properties, "geometry": geometry}
+def _polygon_geometries(polygons: np.ndarray) -> list[dict]:
+    """GeoJSON geometries of lon/lat polygons with their coordinates snapped to 1e-8
+    degrees (about a millimetre): what shapely's mapping gives, taken from one vectorized
+    set_precision and coordinate read instead of one per polygon."""
+    snapped = shapely.set_precision(polygons, 1e-8)
+    simple = ((shapely.get_type_id(snapped) == shapely.GeometryType.POLYGON)
+              & (shapely.get_num_interior_rings(snapped) == 0) & ~shapely.is_empty(snapped))
+    rings = shapely.get_exterior_ring(snapped[simple])
+    coords, owner = shapely.get_coordinates(rings, return_index=True)
+    cuts = np.flatnonzero(np.diff(owner)) + 1
+    pieces = iter(np.split(coords, cuts) if len(coords) else [])
+    return [{"type": "Polygon", "coordinates": (tuple(map(tuple, next(pieces).tolist())),)}
+            if plain else mapping(polygon) for polygon, plain in zip(snapped, simple, strict=True)]
 
 
 def write_json(path: Path, content: dict) -> None:
