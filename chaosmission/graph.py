@@ -77,7 +77,7 @@ class Graph:
             new = np.isinf(hops[dst])
             src, dst = src[new], dst[new]
             np.maximum.at(predecessor, dst, src)
-            frontier = np.unique(dst)
+            frontier = sorted_unique(dst)
             hops[frontier] = level
         return hops, predecessor
 
@@ -143,3 +143,12 @@ def components(n: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
             parent = jumped
     roots, label = np.unique(parent, return_inverse=True)
     return len(roots), label.reshape(-1)
+
+
+def sorted_unique(values: np.ndarray) -> np.ndarray:
+    """np.unique of an integer array by sorting: numpy's hash table costs several times
+    more, both on the few nodes of a search's frontier and on a million cells."""
+    ordered = np.sort(values, axis=None)
+    keep = np.ones(len(ordered), dtype=bool)
+    keep[1:] = ordered[1:] != ordered[:-1]
+    return ordered[keep]

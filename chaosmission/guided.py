@@ -98,6 +98,7 @@ import shapely
 from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.flight_model import FlightModel
+from chaosmission.graph import sorted_unique
 from chaosmission.grid import Grid
 from chaosmission.routing import INSET_M, free_legs
 from chaosmission.swath import capsule_cells, capsule_spans
@@ -325,16 +326,24 @@ class CoverageRaster:
 
     def _recount(self, rows: np.ndarray, first_col: int, last_col: int) -> None:
         """Recount ``rows`` in the tiles that columns ``first_col``..``last_col`` fall in."""
-        cols = self.uncovered.shape[1]
         for tile in range(first_col // COUNT_TILE, min(last_col // COUNT_TILE + 1,
                                                         self._tiles.shape[1])):
-            start = tile * COUNT_TILE
-            stop = min(start + COUNT_TILE, cols)
-            running = np.cumsum(self.uncovered[rows, start:stop], axis=1, dtype=np.int32)
-            self._within[rows, start + 1:stop] = running[:, :-1]
-            self._tiles[rows, tile] = running[:, -1]
-            if stop == cols and cols % COUNT_TILE:
-                self._within[rows, cols] = running[:, -1]
+            self._recount_tile(rows, tile)
+        self._sum_tiles(rows)
+
+    def _recount_tile(self, rows: np.ndarray, tile: int) -> None:
+        """Recount ``rows`` in one tile (their tile totals summed apart: ``_sum_tiles``)."""
+        cols = self.uncovered.shape[1]
+        start = tile * COUNT_TILE
+        stop = min(start + COUNT_TILE, cols)
+        running = np.cumsum(self.uncovered[rows, start:stop], axis=1, dtype=np.int32)
+        self._within[rows, start + 1:stop] = running[:, :-1]
+        self._tiles[rows, tile] = running[:, -1]
+        if stop == cols and cols % COUNT_TILE:
+            self._within[rows, cols] = running[:, -1]
+
+    def _sum_tiles(self, rows: np.ndarray) -> None:
+        """The counts of the tiles left of each tile, for ``rows``."""
         self._before[rows, 1:] = np.cumsum(self._tiles[rows], axis=1, dtype=np.int32)[
             :, :self._before.shape[1] - 1]
 
@@ -358,13 +367,26 @@ class CoverageRaster:
 
     def fly(self, start: Point, end: Point) -> None:
         """Mark the cells a leg covers."""
-        _, row, col = capsule_cells(self.grid, np.asarray([start], float),
-                                    np.asarray([end], float), self.radius)
-        self.covered_cells += int(self.uncovered[row, col].sum())
+        self.fly_legs(np.asarray([start], float), np.asarray([end], float))
+
+    def fly_legs(self, starts: np.ndarray, ends: np.ndarray) -> None:
+        """Mark the cells legs starts[k] -> ends[k] cover (as flying them one by one
+        does), recounting each tile only in the rows where it lost a cell: the observer's
+        replay of the coverage flies hundreds of legs between two guesses."""
+        _, row, col = capsule_cells(self.grid, np.asarray(starts, float).reshape(-1, 2),
+                                    np.asarray(ends, float).reshape(-1, 2), self.radius)
+        rows, cols = self.uncovered.shape
+        lost = self.uncovered[row, col]
+        row, col = row[lost], col[lost]  # a cell twice where two legs cover it
         self.uncovered[row, col] = False
-        if len(row):  # one leg's cells come row by row, so its rows are distinct where they change
-            rows = row[np.concatenate([[True], row[1:] != row[:-1]])]
-            self._recount(rows, int(col.min()), int(col.max()))
+        self.covered_cells += len(sorted_unique(row * cols + col))
+        tiles, tile_rows = np.divmod(sorted_unique((col // COUNT_TILE) * rows + row), rows)
+        cuts = np.flatnonzero(np.diff(tiles)) + 1
+        for tile, touched in zip(np.split(tiles, cuts), np.split(tile_rows, cuts), strict=True):
+            if len(tile):
+                self._recount_tile(touched, int(tile[0]))
+        if len(tile_rows):
+            self._sum_tiles(sorted_unique(tile_rows))
 
     @property
     def fraction(self) -> float:

@@ -227,12 +227,7 @@ class ObservedGuided(GuidedPolicy):
         if self._replay is None or updates < self._replayed:
             self._replay, self._replayed = CoverageRaster(self.raster.grid,
                                                           self.raster.radius), 0
-        for kind, start, end in self._updates[self._replayed:updates]:
-            if kind == "reset":
-                self._replay.reset()
-            else:
-                self._replay.fly(start, end)
-        self._replayed = updates
+        self._replay_to(updates)
         planner = (self.raster, self.last, self.previous)
         self.raster, self.last, self.previous = self._replay, last, previous
         try:
@@ -242,6 +237,21 @@ class ObservedGuided(GuidedPolicy):
                                                                              SAMPLES))
         finally:
             self.raster, self.last, self.previous = planner
+
+    def _replay_to(self, updates: int) -> None:
+        """Bring the replayed raster to the planner's after its first ``updates`` updates:
+        the legs between two resets in one batch."""
+        legs: list[tuple[Point, Point]] = []
+        for kind, start, end in [*self._updates[self._replayed:updates], ("end", None, None)]:
+            if kind == "fly":
+                legs.append((start, end))
+                continue
+            if legs:
+                self._replay.fly_legs(*np.array(legs, float).transpose(1, 0, 2))
+                legs = []
+            if kind == "reset":
+                self._replay.reset()
+        self._replayed = updates
 
     def perimeter(self, rect, point):
         """As the policy; the observer knows the corners but the lap's direction."""

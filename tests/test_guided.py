@@ -408,6 +408,28 @@ def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
         raster.fly(start, tuple(ends[0]))
 
 
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([50, 128, 300]), st.integers(1, 40))
+def test_legs_flown_in_a_batch_leave_the_raster_as_flown_one_by_one(seed, width, batch):
+    """The observer's replay flies legs in batches: the mask, the covered count and every
+    running count must be those of flying them one by one, and those of counting the
+    mask afresh."""
+    rng = np.random.default_rng(seed)
+    grid = rasterize(LocalField(PAPER_FRAME, shapely.box(0, 0, width, 60), (), None),
+                     1.0, 0.0, 0.0, 0.0)
+    one, many, fresh = (CoverageRaster(grid, 4.0) for _ in range(3))
+    points = rng.uniform([0, 0], [width, 60], size=(batch + 1, 2))
+    for start, end in zip(points[:-1], points[1:], strict=True):
+        one.fly(tuple(start), tuple(end))
+    many.fly_legs(points[:-1], points[1:])
+    fresh.uncovered = many.uncovered.copy()
+    fresh._recount(np.arange(60), 0, width - 1)
+    for raster in (many, fresh):
+        for table in ("uncovered", "_within", "_tiles", "_before"):
+            np.testing.assert_array_equal(getattr(raster, table), getattr(one, table))
+    assert many.covered_cells == one.covered_cells == int(grid.free.sum() - one.uncovered.sum())
+
+
 def test_entries_are_straight_legs_inside_the_free_region():
     """On a field with no-fly zones most moves between sub-regions are one straight leg,
     not a walk through slivers, and each lies in the exact free region (the set the safety
