@@ -163,7 +163,17 @@ def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
     blocked = frame_box.difference(region).buffer(-SNAP_M, join_style="mitre")
     row_v = v0 + np.arange(rows) * r
     strips = shapely.box(u0 - r, row_v, u0 + (cols + 1) * r, row_v + r)
-    pieces, row = shapely.get_parts(shapely.intersection(blocked, strips), return_index=True)
+    # Each part of the blocked set meets only the strips across its own bounds: cut it
+    # with those alone (cutting the whole set with every strip costs rows x vertices).
+    parts = shapely.get_parts(blocked)
+    bounds = shapely.bounds(parts).reshape(-1, 4)
+    lo = np.clip(np.floor((bounds[:, 1] - v0) / r).astype(np.int64) - 1, 0, rows)
+    hi = np.clip(np.ceil((bounds[:, 3] - v0) / r).astype(np.int64) + 1, 0, rows)
+    part = np.repeat(np.arange(len(parts)), hi - lo)
+    strip = np.arange(len(part)) - np.repeat(np.cumsum(hi - lo) - (hi - lo), hi - lo) + lo[part]
+    pieces, pair = shapely.get_parts(shapely.intersection(parts[part], strips[strip]),
+                                     return_index=True)
+    row = strip[pair]
     solid = shapely.area(pieces) > 0
     bounds, row = shapely.bounds(pieces[solid]).reshape(-1, 4), row[solid]
     first = np.clip(np.floor((bounds[:, 0] - u0) / r).astype(np.int64), 0, cols)
