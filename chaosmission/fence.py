@@ -17,10 +17,11 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+import shapely
 from shapely.geometry import LinearRing, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
-from shapely.prepared import prep
 
 from chaosmission.errors import FieldError
 from chaosmission.field import Field
@@ -516,6 +517,22 @@ class _Ring:
         return new
 
 
+def _step_at(ring: _Ring, v: int
+             ) -> tuple[int, tuple[Coord, Coord, Coord], Coord | None] | None:
+    """The conservative step possible at vertex ``v`` (v, the triangle of area it gives up,
+    the apex that replaces v and its successor or None for a plain removal), if any."""
+    a, b = ring.prev[v], ring.next[v]
+    pa, pv, pb = ring.xy[a], ring.xy[v], ring.xy[b]
+    turn = _cross(pa, pv, pb)
+    if turn >= 0 if ring.inclusion else turn <= 0:
+        return v, (pa, pv, pb), None
+    if not ring.inclusion and _cross(pv, pb, ring.xy[ring.next[b]]) > 0:
+        apex = _extension_apex(pa, pv, pb, ring.xy[ring.next[b]])
+        if apex is not None:
+            return v, (pv, apex, pb), apex
+    return None
+
+
 @dataclass(order=True, frozen=True)
 class _Candidate:
     """A queued simplification: remove vertex ``v`` or collapse edge (v, next) to ``point``."""
@@ -534,7 +551,7 @@ class _Simplifier:
     def __init__(self, rings: list[_Ring], free0: BaseGeometry, max_items: int) -> None:
         self.rings = rings
         self.free = free0
-        self.free_prepared = prep(free0)
+        shapely.prepare(free0)
         self.max_items = max_items
         self.heap: list[_Candidate] = []
         self.counter = 0
@@ -563,40 +580,34 @@ class _Simplifier:
 
     def _queue_ring(self, index: int) -> None:
         """Queue candidate steps for every vertex of a ring."""
-        for v in self.rings[index].ids():
-            self._queue_vertex(index, v)
+        self._queue(index, list(self.rings[index].ids()))
 
-    def _queue_vertex(self, index: int, v: int) -> None:
-        """Queue the conservative steps possible at vertex ``v``, priced in free area lost."""
+    def _queue(self, index: int, vertices: list[int]) -> None:
+        """Queue the conservative steps possible at ``vertices``, each priced in the free
+        area inside the triangle it gives up (all priced in one vectorized call)."""
         ring = self.rings[index]
         if len(ring) <= 3:
             return
-        a, b = ring.prev[v], ring.next[v]
-        pa, pv, pb = ring.xy[a], ring.xy[v], ring.xy[b]
-        turn = _cross(pa, pv, pb)
-        removable = turn >= 0 if ring.inclusion else turn <= 0
-        if removable:
-            self._push(index, v, (pa, pv, pb), None)
-        elif not ring.inclusion and _cross(pv, pb, ring.xy[ring.next[b]]) > 0:
-            apex = _extension_apex(pa, pv, pb, ring.xy[ring.next[b]])
-            if apex is not None:
-                self._push(index, v, (pv, apex, pb), apex)
+        steps = [step for v in vertices if (step := _step_at(ring, v)) is not None]
+        if not steps:
+            return
+        costs = self._free_in(shapely.polygons([triangle for _, triangle, _ in steps]))
+        for (v, _, point), cost in zip(steps, costs.tolist(), strict=True):
+            self.counter += 1
+            heapq.heappush(self.heap, _Candidate(cost, self.counter, index, v,
+                                                 ring.version[v], point))
 
-    def _push(self, index: int, v: int, triangle: tuple[Coord, Coord, Coord],
-              point: Coord | None) -> None:
-        """Queue one step whose cost is the free area inside the triangle it gives up."""
-        self.counter += 1
-        step = _Candidate(self._free_in(Polygon(triangle)), self.counter, index, v,
-                     self.rings[index].version[v], point)
-        heapq.heappush(self.heap, step)
-
-    def _free_in(self, region: BaseGeometry) -> float:
-        """Free area (deg², only ever compared) inside ``region``."""
-        if region.area <= 0 or not self.free_prepared.intersects(region):
-            return 0.0
-        if self.free_prepared.contains(region):
-            return float(region.area)
-        return float(self.free.intersection(region).area)
+    def _free_in(self, regions: np.ndarray) -> np.ndarray:
+        """Free area (deg², only ever compared) inside each of ``regions``."""
+        area = shapely.area(regions)
+        cost = np.zeros(len(regions))
+        meets = np.flatnonzero(area > 0)
+        meets = meets[shapely.intersects(self.free, regions[meets])]
+        inside = shapely.contains(self.free, regions[meets])
+        cost[meets[inside]] = area[meets[inside]]
+        cut = meets[~inside]
+        cost[cut] = shapely.area(shapely.intersection(self.free, regions[cut]))
+        return cost
 
     def _try(self, step: _Candidate) -> bool:
         """Apply a queued step if it is still current and keeps the ring conservative
@@ -615,9 +626,10 @@ class _Simplifier:
             ring.remove(step.v)
         else:
             ring.collapse(step.v, step.point)
-        for v in ring.neighbourhood(anchor):
+        around = ring.neighbourhood(anchor)
+        for v in around:
             ring.version[v] += 1
-            self._queue_vertex(step.ring, v)
+        self._queue(step.ring, around)
         return True
 
     def _fallback(self) -> bool:
@@ -630,7 +642,8 @@ class _Simplifier:
             for coords in _enclosing_outlines(current):
                 if len(coords) >= len(ring) or not ring.accepts(coords):
                     continue
-                cost = self._free_in(Polygon(coords).difference(current))
+                outline = Polygon(coords).difference(current)
+                cost = float(self._free_in(np.array([outline]))[0])
                 cost /= len(ring) - len(coords)
                 if best is None or cost < best[0]:
                     best = (cost, index, coords)
