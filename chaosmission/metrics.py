@@ -305,53 +305,53 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
     cells = grid.free.size
     first = np.full(cells, -1, dtype=np.int32)
     last_leg = np.full(cells, -2, dtype=np.int32)
-    last_pass = np.full(cells, np.nan)
+    last_pass = np.full(cells, -1, dtype=np.int32)  # the leg each cell's last pass began on
     total = np.zeros(cells)
     gaps = np.zeros(cells, dtype=np.int32)
-    worst = np.zeros(cells)
+    worst = 0.0  # every interval is one cell's, so the largest needs no per-cell maximum
     for cell, leg, head in _sorted_batches(grid, uv, swath_m):
         _note_first(first, cell[head], leg[head])
         previous = np.empty_like(leg)
         previous[1:] = leg[:-1]
         previous[head] = last_leg[cell[head]]
         starts = leg - previous > 1
-        pass_cell, pass_time = cell[starts], minutes[leg[starts]]
+        pass_cell, pass_leg = cell[starts], leg[starts]
+        pass_time = minutes[pass_leg]
         first_of_cell = np.ones(len(pass_cell), dtype=bool)
         first_of_cell[1:] = pass_cell[1:] != pass_cell[:-1]
         before = np.empty_like(pass_time)
         before[1:] = pass_time[:-1]
-        before[first_of_cell] = last_pass[pass_cell[first_of_cell]]
+        earlier = last_pass[pass_cell[first_of_cell]]
+        before[first_of_cell] = np.where(earlier >= 0, minutes[np.maximum(earlier, 0)], np.nan)
         interval = pass_time - before
         known = ~np.isnan(interval)
-        _accumulate(total, gaps, worst, pass_cell[known], interval[known])
+        if known.any():
+            _accumulate(total, gaps, pass_cell[known], interval[known])
+            worst = max(worst, float(interval[known].max()))
         tail = np.ones(len(cell), dtype=bool)
         tail[:-1] = cell[1:] != cell[:-1]
         last_leg[cell[tail]] = leg[tail]
         pass_tail = np.ones(len(pass_cell), dtype=bool)
         pass_tail[:-1] = pass_cell[1:] != pass_cell[:-1]
-        last_pass[pass_cell[pass_tail]] = pass_time[pass_tail]
+        last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
     free = grid.free.ravel()
     seen = free & (gaps > 0)
     first = _first_on_free(first, grid)
     if not seen.any():
         return SwathPasses(first, None, None, 0.0)
-    return SwathPasses(first, float((total[seen] / gaps[seen]).mean()),
-                       float(worst[seen].max()), float(seen.sum() / free.sum()))
+    return SwathPasses(first, float((total[seen] / gaps[seen]).mean()), worst,
+                       float(seen.sum() / free.sum()))
 
 
-def _accumulate(total: np.ndarray, count: np.ndarray, worst: np.ndarray, cells: np.ndarray,
+def _accumulate(total: np.ndarray, count: np.ndarray, cells: np.ndarray,
                 values: np.ndarray) -> None:
-    """Add ``values`` to ``total``, one to ``count`` and the largest to ``worst`` at
-    ``cells`` (ascending, repeats allowed): np.add.at's sums in its order, a value at a
-    time per cell, without its cost (a tenth of a second per million values)."""
-    if not len(cells):
-        return
+    """Add ``values`` to ``total`` and one to ``count`` at ``cells`` (ascending, repeats
+    allowed): np.add.at's sums in its order, a value at a time per cell, without its cost
+    (a tenth of a second per million values)."""
     head = np.ones(len(cells), dtype=bool)
     head[1:] = cells[1:] != cells[:-1]
     starts = np.flatnonzero(head)
-    owners = cells[starts]
-    count[owners] += np.diff(np.append(starts, len(cells))).astype(count.dtype)
-    worst[owners] = np.maximum(worst[owners], np.maximum.reduceat(values, starts))
+    count[cells[starts]] += np.diff(np.append(starts, len(cells))).astype(count.dtype)
     rank = np.arange(len(cells)) - starts[np.cumsum(head) - 1]
     for k in range(int(rank.max()) + 1):
         at = rank == k

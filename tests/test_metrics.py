@@ -102,20 +102,19 @@ def test_revisit_intervals_gaps_and_coverage_curve():
 @settings(max_examples=50, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 30), st.floats(-1e6, 1e6)), max_size=200))
 def test_revisit_sums_are_np_add_at_to_the_last_bit(entries):
-    """The revisit stream's per-cell sums, counts and maxima, taken without np.add.at,
-    are np.add.at's (same order of additions: the report's figures do not move)."""
+    """The revisit stream's per-cell sums and counts, taken without np.add.at, are
+    np.add.at's (same order of additions: the report's figures do not move)."""
     from chaosmission.metrics import _accumulate
 
     entries.sort(key=lambda e: e[0])  # cells ascending, a cell's values in their order
     cells = np.array([c for c, _ in entries], dtype=np.int64)
     values = np.array([v for _, v in entries], dtype=float)
     start = np.random.default_rng(len(entries)).uniform(-1e3, 1e3, 31)
-    total, count, worst = start.copy(), np.zeros(31, dtype=np.int32), np.abs(start)
-    _accumulate(total, count, worst, cells, values)
-    expect_total, expect_count, expect_worst = start.copy(), np.zeros(31, np.int32), np.abs(start)
+    total, count = start.copy(), np.zeros(31, dtype=np.int32)
+    if len(cells):
+        _accumulate(total, count, cells, values)
+    expect_total, expect_count = start.copy(), np.zeros(31, np.int32)
     np.add.at(expect_total, cells, values)
     np.add.at(expect_count, cells, 1)
-    np.maximum.at(expect_worst, cells, values)
     assert total.tobytes() == expect_total.tobytes()
     np.testing.assert_array_equal(count, expect_count)
-    np.testing.assert_array_equal(worst, expect_worst)
