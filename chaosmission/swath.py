@@ -49,25 +49,30 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     row = np.arange(count.sum()) + np.repeat(j0 - (np.cumsum(count) - count), count)
     v = grid.origin_v + (row + 0.5) * r
     u_lo, u_hi = _row_ends(p, q, radius, leg, count, v)
+    x_lo, x_hi = _in_cells(u_lo, grid.origin_u, r), _in_cells(u_hi, grid.origin_u, r)
     # Where a row end lies at a cell centre, or the leg's piece choice is not reliable, the
     # ends come from all three pieces united, as they did before the choice: ties at exactly
     # the radius then fall the same way, and a nearly flat leg is exact.
-    unsure = (_at_centre(u_lo, grid.origin_u, r) | _at_centre(u_hi, grid.origin_u, r)
-              | _unsure_legs(p, q, radius, grid)[leg])
+    unsure = _at_centre(x_lo) | _at_centre(x_hi) | _unsure_legs(p, q, radius, grid)[leg]
     if unsure.any():
-        u_lo[unsure], u_hi[unsure] = _united_ends(p[leg[unsure]], q[leg[unsure]], v[unsure],
-                                                  radius)
-    first = np.ceil(np.clip((u_lo - grid.origin_u) / r - 0.5, -1, cols)).astype(np.int64)
-    end = np.floor(np.clip((u_hi - grid.origin_u) / r - 0.5, -2, cols)).astype(np.int64) + 1
-    first = np.clip(first, 0, cols)
-    return leg, row, first, np.clip(end, first, cols)
+        u_lo, u_hi = _united_ends(p[leg[unsure]], q[leg[unsure]], v[unsure], radius)
+        x_lo[unsure], x_hi[unsure] = (_in_cells(u, grid.origin_u, r) for u in (u_lo, u_hi))
+    first = np.ceil(np.minimum(np.maximum(x_lo, -1.0), cols)).astype(np.int64)
+    end = np.floor(np.minimum(np.maximum(x_hi, -2.0), cols)).astype(np.int64) + 1
+    first = np.minimum(np.maximum(first, 0), cols)
+    return leg, row, first, np.minimum(np.maximum(end, first), cols)
 
 
-def _at_centre(u: np.ndarray, origin: float, resolution: float) -> np.ndarray:
-    """Whether each u lies within ``CENTRE_TOLERANCE`` cells of a cell centre (where an
-    end's last bits decide whether that cell is in)."""
+def _in_cells(u: np.ndarray, origin: float, resolution: float) -> np.ndarray:
+    """Grid-frame u in cells from the first cell's centre (an integer at a centre)."""
     with np.errstate(invalid="ignore"):
-        x = (u - origin) / resolution - 0.5
+        return (u - origin) / resolution - 0.5
+
+
+def _at_centre(x: np.ndarray) -> np.ndarray:
+    """Whether each x (:func:`_in_cells`) lies within ``CENTRE_TOLERANCE`` cells of a cell
+    centre (where an end's last bits decide whether that cell is in)."""
+    with np.errstate(invalid="ignore"):
         return np.abs(x - np.round(x)) < CENTRE_TOLERANCE
 
 
@@ -116,9 +121,10 @@ def _row_ends(p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
                                                           d[:, 1], per_v))
     band = np.repeat(band, count)
     across = dx * (v - py)
+    rising = v * per_v
     ends = []
     for at, side in ((at_left, -1.0), (at_right, 1.0)):
-        t = v * per_v + np.repeat(at, count)
+        t = rising + np.repeat(at, count)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             end = (across + side * band) / dy + px
         near = np.flatnonzero((t <= 0.0) | (t >= 1.0))
