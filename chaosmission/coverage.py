@@ -216,9 +216,10 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
         candidates = neighbours[~visited[neighbours]]
         if len(candidates):
             hops = np.ones(len(candidates))
-        else:
-            candidates = np.flatnonzero(~visited)
-            hops = graph.breadth_first(current)[0][candidates]
+        else:  # the nearest unvisited ones: farther ones could not win on hops
+            hops = graph.breadth_first(current, until=~visited)[0]
+            candidates = np.flatnonzero(~visited & np.isfinite(hops))
+            hops = hops[candidates]
         turn = (sign * (angles[candidates] - angles[current])) % (2 * math.pi)
         best = candidates[np.lexsort((turn, hops))[0]]
         visited[best] = True

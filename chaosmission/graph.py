@@ -63,15 +63,22 @@ class Graph:
         edge = np.arange(counts.sum()) + np.repeat(starts - offsets, counts)
         return np.repeat(nodes, counts), self.indices[edge]
 
-    def breadth_first(self, source: int) -> tuple[np.ndarray, np.ndarray]:
+    def breadth_first(self, source: int, until: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
         """Hops from ``source`` to every node (inf where unreachable) and each node's
         predecessor on a fewest-hop path (its highest-numbered neighbour one hop closer;
-        -1 at the source and where unreachable)."""
+        -1 at the source and where unreachable).
+
+        With ``until`` (a mask of nodes), the search stops after the first level that
+        reaches one of them: the nodes up to that level have their hops and predecessors
+        as a full search gives them, those beyond are left at inf and -1. Walks between
+        sub-regions ask for the nearest ones, and a full search of a large field's
+        thousands costs as much as the walk has steps."""
         hops = np.full(self.size, np.inf)
         predecessor = np.full(self.size, -1, dtype=np.int64)
         hops[source] = 0
         frontier, level = np.array([source], dtype=np.int64), 0
-        while len(frontier):
+        while len(frontier) and not (until is not None and until[frontier].any()):
             level += 1
             src, dst = self._edges_from(frontier)
             new = np.isinf(hops[dst])
@@ -87,7 +94,9 @@ class Graph:
             return [a]
         if b in self.neighbours(a):
             return [a, b]  # neighbours: the one shortest path, without a search
-        _, predecessor = self.breadth_first(a)
+        target = np.zeros(self.size, dtype=bool)
+        target[b] = True
+        _, predecessor = self.breadth_first(a, until=target)
         if predecessor[b] < 0:
             raise ValueError(f"node {b} is not reachable from node {a}")
         path = [b]

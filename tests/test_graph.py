@@ -55,6 +55,27 @@ def test_breadth_first_gives_scipys_hops_and_predecessors(graph) -> None:
         np.testing.assert_array_equal(predecessor, _scipy_predecessors(want_pred))
 
 
+@settings(max_examples=100, deadline=None)
+@given(graphs(), st.integers(0, 2**32 - 1))
+def test_a_search_stopped_at_the_nearest_wanted_node_agrees_with_a_full_one(graph, seed):
+    """Walks ask only for the nearest of some nodes: the search stops at the first level
+    that reaches one, and every node up to that level has the full search's hops and
+    predecessor (so the hop paths and the visit order, and the plans, are unchanged)."""
+    n, pairs, _ = graph
+    g = Graph.from_edges(n, pairs[:, 0], pairs[:, 1])
+    rng = np.random.default_rng(seed)
+    for source in range(n):
+        wanted = rng.random(n) < 0.2
+        full_hops, full_pred = g.breadth_first(source)
+        hops, predecessor = g.breadth_first(source, until=wanted)
+        reached = np.isfinite(full_hops[wanted])
+        stop = full_hops[wanted][reached].min() if reached.any() else np.inf
+        near = full_hops <= stop
+        np.testing.assert_array_equal(hops[near], full_hops[near])
+        np.testing.assert_array_equal(predecessor[near], full_pred[near])
+        assert np.isinf(hops[~near]).all() and (predecessor[~near] == -1).all()
+
+
 @settings(max_examples=200, deadline=None)
 @given(graphs(weighted=True))
 def test_tree_towards_gives_scipys_dijkstra_with_ties(graph) -> None:
