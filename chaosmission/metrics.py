@@ -20,6 +20,7 @@ import numpy as np
 
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.flight_model import FlightModel
+from chaosmission.graph import sorted_unique
 from chaosmission.grid import Grid, label_pieces
 from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
@@ -69,16 +70,22 @@ def covered_cells(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     return covered
 
 
-def mark_covered(covered: np.ndarray, grid: Grid, uv: np.ndarray, swath_m: float) -> None:
+def mark_covered(covered: np.ndarray, grid: Grid, uv: np.ndarray, swath_m: float) -> int:
     """Set ``covered`` (a (rows, columns) mask, in place) at every free cell whose centre is
     within swath/2 of the path ``uv`` (a path of one point is one leg of length 0): the
-    cells :func:`first_cover_leg` finds, without the sorting that finds each one's leg."""
+    cells :func:`first_cover_leg` finds, without the sorting that finds each one's leg.
+    Returns how many cells it set that were not set (a sortie's new cells, without a count
+    of the whole mask before and after)."""
     uv = np.asarray(uv, float).reshape(-1, 2)
     if len(uv) == 1:
         uv = np.vstack([uv, uv])
     flat, free = covered.reshape(-1), grid.free.reshape(-1)
+    newly = 0
     for _, cells in swath_batches(grid, uv, swath_m):
-        flat[cells[free[cells]]] = True
+        fresh = cells[free[cells] & ~flat[cells]]
+        newly += len(sorted_unique(fresh))
+        flat[fresh] = True
+    return newly
 
 
 def swath_batches(grid: Grid, uv: np.ndarray, swath_m: float

@@ -175,6 +175,7 @@ class _Splitter:
         self.fixed_items = count_items(0, settings)
         self._legs: dict[int, list[Point]] = {}
         self.covered = np.zeros(plan.grid.shape, dtype=bool)
+        self.covered_cells = 0
         self.free_cells = int(plan.grid.free.sum())
 
     def leg_home(self, index: int) -> list[Point]:
@@ -339,10 +340,11 @@ class _Splitter:
 
     def _cover(self, uv: np.ndarray) -> tuple[float, float]:
         """Fractions of the free cells this sortie newly covers, and covered after it."""
-        before = int(self.covered.sum())
-        mark_covered(self.covered, self.plan.grid, uv, self.plan.settings.swath_m)
-        after = int(self.covered.sum())
-        return (after - before) / self.free_cells, after / self.free_cells
+        before = self.covered_cells
+        self.covered_cells += mark_covered(self.covered, self.plan.grid, uv,
+                                           self.plan.settings.swath_m)
+        return ((self.covered_cells - before) / self.free_cells,
+                self.covered_cells / self.free_cells)
 
 
 def _same(a: Point, b: Point) -> bool:
