@@ -218,7 +218,10 @@ def visit_order(decomposition: Decomposition, start: int, order: str,
             hops = np.ones(len(candidates))
         else:  # the nearest unvisited ones: farther ones could not win on hops
             hops = graph.breadth_first(current, until=~visited)[0]
-            candidates = np.flatnonzero(~visited & np.isfinite(hops))
+            candidates = np.flatnonzero(~visited)
+            reached = np.isfinite(hops[candidates])
+            if reached.any():  # none: all unreachable, for hop_path to refuse by name
+                candidates = candidates[reached]
             hops = hops[candidates]
         turn = (sign * (angles[candidates] - angles[current])) % (2 * math.pi)
         best = candidates[np.lexsort((turn, hops))[0]]

@@ -315,7 +315,8 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
     last_pass = np.full(cells, -1, dtype=np.int32)  # the leg each cell's last pass began on
     total = np.zeros(cells)
     gaps = np.zeros(cells, dtype=np.int32)
-    worst = 0.0  # every interval is one cell's, so the largest needs no per-cell maximum
+    free = grid.free.ravel()
+    worst = 0.0  # the largest interval of a free cell: no per-cell maximum is needed
     for cell, leg, head in _sorted_batches(grid, uv, swath_m):
         _note_first(first, cell[head], leg[head])
         previous = np.empty_like(leg)
@@ -334,14 +335,15 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         known = ~np.isnan(interval)
         if known.any():
             _accumulate(total, gaps, pass_cell[known], interval[known])
-            worst = max(worst, float(interval[known].max()))
+        on_free = known & free[pass_cell]  # swaths cross blocked cells too
+        if on_free.any():
+            worst = max(worst, float(interval[on_free].max()))
         tail = np.ones(len(cell), dtype=bool)
         tail[:-1] = cell[1:] != cell[:-1]
         last_leg[cell[tail]] = leg[tail]
         pass_tail = np.ones(len(pass_cell), dtype=bool)
         pass_tail[:-1] = pass_cell[1:] != pass_cell[:-1]
         last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
-    free = grid.free.ravel()
     seen = free & (gaps > 0)
     first = _first_on_free(first, grid)
     if not seen.any():
@@ -355,6 +357,8 @@ def _accumulate(total: np.ndarray, count: np.ndarray, cells: np.ndarray,
     """Add ``values`` to ``total`` and one to ``count`` at ``cells`` (ascending, repeats
     allowed): np.add.at's sums in its order, a value at a time per cell, without its cost
     (a tenth of a second per million values)."""
+    if not len(cells):
+        return
     head = np.ones(len(cells), dtype=bool)
     head[1:] = cells[1:] != cells[:-1]
     starts = np.flatnonzero(head)

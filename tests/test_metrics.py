@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from chaosmission.coverage import COVERAGE, CoveragePath
@@ -111,10 +111,46 @@ def test_revisit_sums_are_np_add_at_to_the_last_bit(entries):
     values = np.array([v for _, v in entries], dtype=float)
     start = np.random.default_rng(len(entries)).uniform(-1e3, 1e3, 31)
     total, count = start.copy(), np.zeros(31, dtype=np.int32)
-    if len(cells):
-        _accumulate(total, count, cells, values)
+    _accumulate(total, count, cells, values)
     expect_total, expect_count = start.copy(), np.zeros(31, np.int32)
     np.add.at(expect_total, cells, values)
     np.add.at(expect_count, cells, 1)
     assert total.tobytes() == expect_total.tobytes()
     np.testing.assert_array_equal(count, expect_count)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 60), st.floats(0, 40)), min_size=2, max_size=8))
+# In the no-fly zone at the start and the end, far apart in time; free cells passed soon again.
+@example([(25, 20), (25, 20.1), (5, 5), (5, 5.1), (5, 5), (55, 35), (25, 20)])
+def test_revisit_intervals_are_those_of_free_cells_counted_one_by_one(points):
+    """The revisit figures against a count cell by cell: a pass over a cell is a run of
+    consecutive legs whose swath covers its centre, an interval the modelled time between
+    two passes' first legs; only free cells count, though swaths cross the no-fly zone."""
+    from chaosmission.metrics import cumulative_time, surveillance
+    from chaosmission.swath import capsule_cells
+
+    grid = rasterize(FIELD, 1.0, 0.0, 0.0, 0.0)
+    uv = np.array(points, float)
+    model = FlightModel("px4", 8.0)
+    minutes = cumulative_time(uv, model) / 60.0
+    legs_of: dict[tuple[int, int], list[int]] = {}
+    for k in range(len(uv) - 1):
+        _, row, col = capsule_cells(grid, uv[k:k + 1], uv[k + 1:k + 2], 2.0)
+        for cell in zip(row.tolist(), col.tolist(), strict=True):
+            if grid.free[cell]:
+                legs_of.setdefault(cell, []).append(k)
+    intervals, means = [], []
+    for legs in legs_of.values():
+        starts = [leg for i, leg in enumerate(legs) if i == 0 or leg - legs[i - 1] > 1]
+        gaps = [minutes[b] - minutes[a] for a, b in zip(starts[:-1], starts[1:], strict=True)]
+        intervals += gaps
+        if gaps:
+            means.append(sum(gaps) / len(gaps))
+    s = surveillance(grid, uv, 4.0, model)
+    if not intervals:
+        assert s.revisit_max_min is None and s.cells_revisited_share == 0.0
+        return
+    assert s.revisit_max_min == max(intervals)
+    assert s.revisit_mean_min == pytest.approx(np.mean(means), rel=1e-12)
+    assert s.cells_revisited_share == len(means) / grid.free.sum()
