@@ -12,7 +12,8 @@ RSS is its own.
 
     python bench/plan_bench.py                  # planning stages, both cases
     python bench/plan_bench.py --case paper
-    python bench/plan_bench.py --command        # the whole command, every field
+    python bench/plan_bench.py --command        # the whole command, every field (fields
+                                                # under 1 M cells: the median of 3 runs)
     python bench/plan_bench.py --command --sizes 0.25,1,4   # fewer scaling fields
     python bench/plan_bench.py --imports        # what the CLI's imports cost
 """
@@ -200,18 +201,31 @@ def run_command(path: Path, out: Path) -> tuple[float, float, float, float, dict
     return wall, main_kb / 1024, child_kb / 1024, together / 1024, timings
 
 
+# Fields under this many cells run the command this many times (a second or two each, where
+# this machine's speed moves the most): the median and the range are printed.
+SMALL_CELLS = 1_000_000
+SMALL_RUNS = 3
+
+
 def command_main(sizes: list[float]) -> None:
     """The whole command on every field, with the pass measured in the same run."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for name, path in command_cases(sizes, folder):
             pip, cells = pip_pass_s(path)
-            wall, rss, worker_rss, together, timings = run_command(path, folder / "out")
+            runs = [run_command(path, folder / "out")
+                    for _ in range(SMALL_RUNS if cells < SMALL_CELLS else 1)]
+            walls = sorted(run[0] for run in runs)
+            wall, rss, worker_rss, together, timings = next(
+                run for run in runs if run[0] == walls[len(walls) // 2])
+            spread = f" (median of {len(walls)}: {walls[0]:.2f}-{walls[-1]:.2f} s)" if len(
+                walls) > 1 else ""
             stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
                                                                     key=lambda kv: -kv[1]))
-            print(f"{name}: {cells:,} cells; command {wall:.2f} s = {wall / pip:.1f} passes "
-                  f"of {pip:.3f} s; peak RSS {rss:.0f} MB, preview worker {worker_rss:.0f} "
-                  f"MB, both at once {together:.0f} MB; stages (s): {stages}", flush=True)
+            print(f"{name}: {cells:,} cells; command {wall:.2f} s{spread} = {wall / pip:.1f} "
+                  f"passes of {pip:.3f} s; peak RSS {rss:.0f} MB, preview worker "
+                  f"{worker_rss:.0f} MB, both at once {together:.0f} MB; stages (s): {stages}",
+                  flush=True)
 
 
 def imports_main() -> None:
