@@ -107,9 +107,12 @@ REPO = Path(__file__).resolve().parents[1]
 # Zones per km² of the 3 km field, for the scaling fields.
 ZONE_DENSITY = 50 / 9.0
 # Peak RSS of the command's process and of the largest child it waited for (the preview
-# worker, chaosmission.preview_worker), printed at exit.
-LAUNCHER = ("import atexit, resource, sys; atexit.register(lambda: sys.stderr.write("
-            "'PEAK_RSS_KB %d %d\\n' % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "
+# worker, chaosmission.preview_worker), printed at exit. The process's own is its VmHWM:
+# Linux carries the parent's resident size at the fork over into ru_maxrss across exec, so
+# after the bench's own pass over a large grid every later command reported at least that.
+LAUNCHER = ("import atexit, re, resource, sys; from pathlib import Path; "
+            "atexit.register(lambda: sys.stderr.write('PEAK_RSS_KB %s %d\\n' % (re.search("
+            "r'VmHWM:\\s+(\\d+)', Path('/proc/self/status').read_text()).group(1), "
             "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))); "
             "from chaosmission.cli import main; sys.argv[0] = 'chaosmission'; sys.exit(main())")
 
