@@ -168,6 +168,11 @@ class FieldFit:
     free_area_lost_m2: float
 
 
+# How far the free area lost to merging alone must exceed the best fit's loss before the
+# merges stop (m²): far above the areas' rounding, far below a cell.
+MERGE_LOSS_TOLERANCE_M2 = 1e-3
+
+
 def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
                           settings: PlanSettings | None = None) -> tuple[Field, FieldFit]:
     """The field with its fence simplified (only made stricter) to fit the vehicle's storage.
@@ -179,7 +184,9 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
     pair whose joint convex hull adds the least area first, never over home, never closing
     the last passage between parts of the free area with the margins of ``settings``),
     and of every number of zones that can fit, the one losing the least free area in total
-    (merging plus simplifying) is kept. A field that already fits is returned unchanged.
+    (merging plus simplifying) is kept: the merges stop once merging alone loses more than
+    the best so far, since simplifying only loses more and every further merge adds to the
+    loss. A field that already fits is returned unchanged.
     """
     limit = DEFAULT_MAX_FENCE_ITEMS if max_fence_items is None else max_fence_items
     if limit < 6:
@@ -198,6 +205,10 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
             continue
         # Holes are among the zones (separate_zones), so the fence keeps only its outline.
         candidate = replace(field, geofence=Polygon(field.geofence.exterior), nofly=tuple(merged))
+        if best is not None and (free_m2 - _free_area_m2(candidate, frame)
+                                 > best.free_area_lost_m2 + MERGE_LOSS_TOLERANCE_M2):
+            # Simplifying only loses more, and each further merge loses more again.
+            break
         fitted = fit_fence(candidate, limit)
         lost = max(free_m2 - _free_area_m2(fitted.field, frame), 0.0)
         if margins.pieces_of(fitted.field) > margins.allowed or (

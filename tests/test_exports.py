@@ -112,6 +112,19 @@ def test_many_no_fly_zones_are_merged_to_fit_and_home_stays_free():
     assert same == load_field(FARM) and unchanged.free_area_lost_m2 == 0
 
 
+@pytest.mark.parametrize("limit", [24, 40, 64])
+def test_stopping_the_merges_early_keeps_the_best_fit(monkeypatch, limit):
+    """The fit stops merging zones once merging alone loses more free area than the best
+    fit so far: the fit kept must be the one trying every number of zones keeps."""
+    import chaosmission.exports as exports
+
+    field = load_field(MISSIONS / "large.geojson")
+    early = fit_field_for_vehicle(field, limit)
+    monkeypatch.setattr(exports, "MERGE_LOSS_TOLERANCE_M2", float("inf"))
+    every = fit_field_for_vehicle(field, limit)
+    assert early == every
+
+
 def test_mission_positions_follow_the_sortie_track(farm_folder):
     bundle = read_plan(farm_folder / "sortie-01.plan")
     track = read_sortie_geojson(farm_folder / "sortie-01.geojson")
