@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chaosmission.arrays import run_heads, run_tails
 from chaosmission.grid import Grid, piece_windows, row_runs
 
 PAPER_DIRECTIONS = ("top_bottom", "bottom_top", "left_right", "right_left")
@@ -246,13 +247,11 @@ def _uncovered_parts(run_starts: np.ndarray, run_ends: np.ndarray, run: np.ndarr
     intervals [first, end) lying in run ``run``, ordered by run, then from the left."""
     order = np.lexsort((first, run))
     run, first, end = run[order], first[order], end[order]
-    opens = np.ones(len(run), dtype=bool)
-    opens[1:] = run[1:] != run[:-1]
+    opens = run_heads(run)
     before = np.empty_like(end)
     before[1:] = end[:-1]
     before[opens] = run_starts[run[opens]]  # the cursor each interval starts from
-    closes = np.ones(len(run), dtype=bool)
-    closes[:-1] = run[1:] != run[:-1]
+    closes = run_tails(run)
     cursor = run_starts.copy()
     cursor[run[closes]] = end[closes]  # where each run's last interval leaves it
     lo = np.concatenate([before, cursor])

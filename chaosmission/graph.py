@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chaosmission.arrays import ranges, sorted_unique
+
 
 @dataclass(frozen=True)
 class Graph:
@@ -58,10 +60,8 @@ class Graph:
     def _edges_from(self, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(source, neighbour) of every edge leaving ``nodes``."""
         starts = self.indptr[nodes]
-        counts = self.indptr[nodes + 1] - starts
-        offsets = np.cumsum(counts) - counts
-        edge = np.arange(counts.sum()) + np.repeat(starts - offsets, counts)
-        return np.repeat(nodes, counts), self.indices[edge]
+        owner, edge = ranges(starts, self.indptr[nodes + 1] - starts)
+        return nodes[owner], self.indices[edge]
 
     def breadth_first(self, source: int, until: np.ndarray | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -153,11 +153,3 @@ def components(n: int, a: np.ndarray, b: np.ndarray) -> tuple[int, np.ndarray]:
     roots, label = np.unique(parent, return_inverse=True)
     return len(roots), label.reshape(-1)
 
-
-def sorted_unique(values: np.ndarray) -> np.ndarray:
-    """np.unique of an integer array by sorting: numpy's hash table costs several times
-    more, both on the few nodes of a search's frontier and on a million cells."""
-    ordered = np.sort(values, axis=None)
-    keep = np.ones(len(ordered), dtype=bool)
-    keep[1:] = ordered[1:] != ordered[:-1]
-    return ordered[keep]

@@ -28,6 +28,7 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
+from chaosmission.arrays import ranges
 from chaosmission.errors import PlanningError
 from chaosmission.graph import components
 from chaosmission.projection import LocalField
@@ -169,8 +170,7 @@ def _free_cells(region: BaseGeometry, u0: float, v0: float, r: float,
     bounds = shapely.bounds(parts).reshape(-1, 4)
     lo = np.clip(np.floor((bounds[:, 1] - v0) / r).astype(np.int64) - 1, 0, rows)
     hi = np.clip(np.ceil((bounds[:, 3] - v0) / r).astype(np.int64) + 1, 0, rows)
-    part = np.repeat(np.arange(len(parts)), hi - lo)
-    strip = np.arange(len(part)) - np.repeat(np.cumsum(hi - lo) - (hi - lo), hi - lo) + lo[part]
+    part, strip = ranges(lo, hi - lo)
     pieces, pair = shapely.get_parts(shapely.intersection(parts[part], strips[strip]),
                                      return_index=True)
     row = strip[pair]
@@ -227,9 +227,7 @@ def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
     # The runs of the row above that overlap each run form one index range [lo, hi).
     lo = np.searchsorted(rows * width + ends, (rows - 1) * width + starts, side="right")
     hi = np.searchsorted(rows * width + starts, (rows - 1) * width + ends, side="left")
-    count = np.maximum(hi - lo, 0)
-    below = np.repeat(np.arange(len(rows)), count)
-    above = np.arange(count.sum()) + np.repeat(lo - (np.cumsum(count) - count), count)
+    below, above = ranges(lo, np.maximum(hi - lo, 0))
     pieces, piece = components(len(rows), below, above)
     # Number the pieces by their first run, which holds their first cell in row-major order.
     first_run = np.full(pieces, len(rows))

@@ -95,10 +95,10 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from chaosmission.arrays import sorted_unique
 from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.flight_model import FlightModel
-from chaosmission.graph import sorted_unique
 from chaosmission.grid import Grid
 from chaosmission.routing import INSET_M, free_legs
 from chaosmission.swath import capsule_cells, capsule_spans

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chaosmission.arrays import ranges, run_heads, run_tails, sorted_unique
 from chaosmission.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.flight_model import FlightModel
-from chaosmission.graph import sorted_unique
 from chaosmission.grid import Grid, label_pieces
 from chaosmission.projection import LocalFrame
 from chaosmission.swath import capsule_cells
@@ -57,9 +57,8 @@ def sample_polyline(uv: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndar
         return uv.reshape(-1, 2), np.zeros(len(uv), dtype=np.int64)
     delta = np.diff(uv, axis=0)
     pieces = np.maximum(1, np.ceil(np.hypot(delta[:, 0], delta[:, 1]) / spacing)).astype(np.int64)
-    leg = np.repeat(np.arange(len(delta)), pieces + 1)
-    start = np.repeat(np.cumsum(pieces + 1) - (pieces + 1), pieces + 1)
-    t = (np.arange(len(leg)) - start) / np.repeat(pieces, pieces + 1)
+    leg, step = ranges(np.zeros(len(pieces), dtype=np.int64), pieces + 1)
+    t = step / pieces[leg]
     return uv[leg] + delta[leg] * t[:, None], leg
 
 
@@ -209,9 +208,7 @@ def _sorted_batches(grid: Grid, uv: np.ndarray, swath_m: float
     for leg, cell in swath_batches(grid, uv, swath_m):
         order = np.lexsort((leg, cell))
         cell, leg = cell[order], leg[order]
-        head = np.ones(len(cell), dtype=bool)
-        head[1:] = cell[1:] != cell[:-1]
-        yield cell, leg, head
+        yield cell, leg, run_heads(cell)
 
 
 def _note_first(first: np.ndarray, cells: np.ndarray, legs: np.ndarray) -> None:
@@ -325,8 +322,7 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         starts = leg - previous > 1
         pass_cell, pass_leg = cell[starts], leg[starts]
         pass_time = minutes[pass_leg]
-        first_of_cell = np.ones(len(pass_cell), dtype=bool)
-        first_of_cell[1:] = pass_cell[1:] != pass_cell[:-1]
+        first_of_cell = run_heads(pass_cell)
         before = np.empty_like(pass_time)
         before[1:] = pass_time[:-1]
         earlier = last_pass[pass_cell[first_of_cell]]
@@ -338,11 +334,9 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         on_free = known & free[pass_cell]  # swaths cross blocked cells too
         if on_free.any():
             worst = max(worst, float(interval[on_free].max()))
-        tail = np.ones(len(cell), dtype=bool)
-        tail[:-1] = cell[1:] != cell[:-1]
+        tail = run_tails(cell)
         last_leg[cell[tail]] = leg[tail]
-        pass_tail = np.ones(len(pass_cell), dtype=bool)
-        pass_tail[:-1] = pass_cell[1:] != pass_cell[:-1]
+        pass_tail = run_tails(pass_cell)
         last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
     seen = free & (gaps > 0)
     first = _first_on_free(first, grid)
@@ -359,8 +353,7 @@ def _accumulate(total: np.ndarray, count: np.ndarray, cells: np.ndarray,
     (a tenth of a second per million values)."""
     if not len(cells):
         return
-    head = np.ones(len(cells), dtype=bool)
-    head[1:] = cells[1:] != cells[:-1]
+    head = run_heads(cells)
     starts = np.flatnonzero(head)
     count[cells[starts]] += np.diff(np.append(starts, len(cells))).astype(count.dtype)
     rank = np.arange(len(cells)) - starts[np.cumsum(head) - 1]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from chaosmission.arrays import ranges
 from chaosmission.grid import Grid
 
 FLAT_RISE_M = 1e-200
@@ -45,8 +46,7 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     j0 = np.clip(np.ceil((lo_v - grid.origin_v) / r - 0.5).astype(np.int64), 0, rows)
     j1 = np.clip(np.floor((hi_v - grid.origin_v) / r - 0.5).astype(np.int64) + 1, 0, rows)
     count = np.maximum(j1 - j0, 0)
-    leg = np.repeat(np.arange(len(p)), count)
-    row = np.arange(count.sum()) + np.repeat(j0 - (np.cumsum(count) - count), count)
+    leg, row = ranges(j0, count)
     v = grid.origin_v + (row + 0.5) * r
     u_lo, u_hi = _row_ends(p, q, radius, leg, count, v)
     x_lo, x_hi = _in_cells(u_lo, grid.origin_u, r), _in_cells(u_hi, grid.origin_u, r)
@@ -189,7 +189,5 @@ def capsule_cells(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every (leg, row, column) with the cell centre within ``radius`` of the leg."""
     leg, row, first, end = capsule_runs(grid, p, q, radius)
-    width = end - first
-    idx = np.repeat(np.arange(len(leg)), width)
-    col = np.arange(width.sum()) - np.repeat(np.cumsum(width) - width, width) + first[idx]
+    idx, col = ranges(first, end - first)
     return leg[idx], row[idx], col
