@@ -33,6 +33,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import groupby
+from operator import itemgetter
 
 import numpy as np
 
@@ -241,16 +243,12 @@ class ObservedGuided(GuidedPolicy):
     def _replay_to(self, updates: int) -> None:
         """Bring the replayed raster to the planner's after its first ``updates`` updates:
         the legs between two resets in one batch."""
-        legs: list[tuple[Point, Point]] = []
-        for kind, start, end in [*self._updates[self._replayed:updates], ("end", None, None)]:
-            if kind == "fly":
-                legs.append((start, end))
-                continue
-            if legs:
-                self._replay.fly_legs(*np.array(legs, float).transpose(1, 0, 2))
-                legs = []
+        for kind, run in groupby(self._updates[self._replayed:updates], key=itemgetter(0)):
             if kind == "reset":
-                self._replay.reset()
+                self._replay.reset()  # resets in a row leave what one leaves
+            else:
+                legs = np.array([(start, end) for _, start, end in run], float)
+                self._replay.fly_legs(legs[:, 0], legs[:, 1])
         self._replayed = updates
 
     def perimeter(self, rect, point):
