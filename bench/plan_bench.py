@@ -216,13 +216,12 @@ def command_main(sizes: list[float]) -> None:
         folder = Path(tmp)
         for name, path in command_cases(sizes, folder):
             pip, cells = pip_pass_s(path)
-            runs = [run_command(path, folder / "out")
-                    for _ in range(SMALL_RUNS if cells < SMALL_CELLS else 1)]
-            walls = sorted(run[0] for run in runs)
-            wall, rss, worker_rss, together, timings = next(
-                run for run in runs if run[0] == walls[len(walls) // 2])
-            spread = f" (median of {len(walls)}: {walls[0]:.2f}-{walls[-1]:.2f} s)" if len(
-                walls) > 1 else ""
+            runs = sorted((run_command(path, folder / "out")
+                           for _ in range(SMALL_RUNS if cells < SMALL_CELLS else 1)),
+                          key=lambda run: run[0])
+            wall, rss, worker_rss, together, timings = runs[len(runs) // 2]
+            spread = (f" (median of {len(runs)}: {runs[0][0]:.2f}-{runs[-1][0]:.2f} s)"
+                      if len(runs) > 1 else "")
             stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
                                                                     key=lambda kv: -kv[1]))
             print(f"{name}: {cells:,} cells; command {wall:.2f} s{spread} = {wall / pip:.1f} "
