@@ -107,9 +107,10 @@ REPO = Path(__file__).resolve().parents[1]
 # Zones per km² of the 3 km field, for the scaling fields.
 ZONE_DENSITY = 50 / 9.0
 # Peak RSS of the command's process and of the largest child it waited for (the preview
-# worker, chaosmission.preview_worker), printed at exit. The process's own is its VmHWM:
-# Linux carries the parent's resident size at the fork over into ru_maxrss across exec, so
-# after the bench's own pass over a large grid every later command reported at least that.
+# worker or the one computing the score, chaosmission.forked), printed at exit. The
+# process's own is its VmHWM: Linux carries the parent's resident size at the fork over
+# into ru_maxrss across exec, so after the bench's own pass over a large grid every later
+# command reported at least that.
 LAUNCHER = ("import atexit, re, resource, sys; from pathlib import Path; "
             "atexit.register(lambda: sys.stderr.write('PEAK_RSS_KB %s %d\\n' % (re.search("
             "r'VmHWM:\\s+(\\d+)', Path('/proc/self/status').read_text()).group(1), "
@@ -170,29 +171,32 @@ def pip_pass_s(path: Path) -> tuple[float, int]:
     return time.perf_counter() - start, int(grid.free.size)
 
 
-def _rss_kb(pid: int) -> int:
-    """Resident memory of a process and its children now (0 if it has gone)."""
+def _pss_kb(pid: int) -> int:
+    """Proportional resident memory of a process and its children now (0 if it has gone):
+    a page the children share with the process since the fork counts once in all, not once
+    per process as their resident sizes would count it."""
     total = 0
     try:
-        status = Path(f"/proc/{pid}/status").read_text()
-        total += next(int(line.split()[1]) for line in status.splitlines()
-                      if line.startswith("VmRSS:"))
+        rollup = Path(f"/proc/{pid}/smaps_rollup").read_text()
+        total += next(int(line.split()[1]) for line in rollup.splitlines()
+                      if line.startswith("Pss:"))
         children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
     except (OSError, StopIteration):
         return total
-    return total + sum(_rss_kb(int(child)) for child in children)
+    return total + sum(_pss_kb(int(child)) for child in children)
 
 
 def run_command(path: Path, out: Path) -> tuple[float, float, float, float, dict]:
     """Run ``chaosmission plan`` in a fresh process: wall seconds, peak RSS (MB) of the
-    process, of its preview worker and of both at once (sampled every 10 ms), timings."""
+    process and of its largest child (the preview worker or the score's), the peak of all
+    their proportional memory at once (sampled every 10 ms), timings."""
     argv = [sys.executable, "-c", LAUNCHER, "plan", str(path), "--seed", "4",
             "--endurance-min", "60", "--out", str(out)]
     start = time.perf_counter()
     process = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     together = 0
     while process.poll() is None:
-        together = max(together, _rss_kb(process.pid))
+        together = max(together, _pss_kb(process.pid))
         time.sleep(0.01)
     wall = time.perf_counter() - start
     _, stderr = process.communicate()
@@ -225,8 +229,9 @@ def command_main(sizes: list[float]) -> None:
             stages = "  ".join(f"{k} {v:.2f}" for k, v in sorted(timings.items(),
                                                                     key=lambda kv: -kv[1]))
             print(f"{name}: {cells:,} cells; command {wall:.2f} s{spread} = {wall / pip:.1f} "
-                  f"passes of {pip:.3f} s; peak RSS {rss:.0f} MB, preview worker "
-                  f"{worker_rss:.0f} MB, both at once {together:.0f} MB; stages (s): {stages}",
+                  f"passes of {pip:.3f} s; peak RSS {rss:.0f} MB, largest child "
+                  f"{worker_rss:.0f} MB, all at once (PSS) {together:.0f} MB; stages (s): "
+                  f"{stages}",
                   flush=True)
 
 

@@ -2,15 +2,15 @@
 
 ``chaosmission plan`` calls :func:`fit_field_for_vehicle` before planning, so the path is
 planned against the very fence the vehicle will enforce, then passes the writers of
-:func:`exporter_from`'s :class:`Exporter` to ``write_plan_folder``. The writers share it,
+:func:`exporter_from`'s :class:`Exporter` to the plan folder. The writers share it,
 which splits the plan into sorties once (every sortie through the safety gate, legs home
 included) and writes, for every sortie N (also when there is only one):
 
 * ``sortie-NN.plan`` (QGroundControl, MAVSDK), ``sortie-NN.waypoints`` (QGC WPL 110,
   Mission Planner), ``sortie-NN.geojson`` (the flown track, for GIS tools);
 * ``preview.png`` for the whole patrol;
-* the ``sorties``, ``patrol``, ``mission_items``, ``mission`` and ``fence_fit`` sections of
-  report.json, added to what ``write_core`` wrote there.
+* report.json: the plan's report (:func:`chaosmission.outputs.report`) with the
+  ``sorties``, ``patrol``, ``mission_items``, ``mission`` and ``fence_fit`` sections added.
 
 A sortie's bundle is its mission items, the (fitted) geofence with every no-fly zone as
 fence items, and home as the one rally point. All files go to the plan folder's staging
@@ -20,7 +20,6 @@ directory, so a failure anywhere leaves no partial folder behind.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -362,12 +361,17 @@ class Exporter:
         self._fence_and_rally: tuple[Plan, FenceAndRally] | None = None
         self._preview_worker: PreviewWorker | None = None
 
-    def writers(self) -> list[Writer]:
-        """The writers for every export the formats ask for, and the report.json additions
-        (after ``write_core``)."""
+    def path_writers(self) -> list[Writer]:
+        """The writers that need the path but not its predictability score: the command
+        runs them while a child process computes the score (``plan_field``'s ``on_path``)."""
+        return [self.write_sorties]
+
+    def report_writers(self) -> list[Writer]:
+        """The writers that come after: preview.png, if the formats ask for it, and
+        report.json with every section."""
         if "png" not in self.formats:
-            return [self.write_sorties, self.write_report]
-        return [self.write_sorties, self.write_preview, self.write_report]
+            return [self.write_report]
+        return [self.write_preview, self.write_report]
 
     @contextmanager
     def preview_in_background(self) -> Iterator[None]:
@@ -455,12 +459,12 @@ class Exporter:
         atomic_write_bytes(folder / "preview.png", png)
 
     def write_report(self, plan: Plan, folder: Path) -> None:
-        """report.json with the sortie, patrol, item and fence-fit sections added."""
-        path = folder / "report.json"
-        content = json.loads(path.read_text(encoding="utf-8")) if path.exists() else report(plan)
+        """report.json: the plan's report with the sortie, patrol, item and fence-fit
+        sections added, and the exports' timings."""
+        content = report(plan)
         content.update(self.report_sections(plan))
         content["timings_s"] = {**content.get("timings_s", {}), **self.timings_s}
-        write_json(path, content)
+        write_json(folder / "report.json", content)
 
     def report_sections(self, plan: Plan) -> dict:
         """What the exports add to report.json."""

@@ -13,7 +13,8 @@ import math
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -174,9 +175,14 @@ def write_json(path: Path, content: dict) -> None:
     atomic_write_text(path, json.dumps(content, indent=2, allow_nan=False) + "\n")
 
 
+def write_path(plan: Plan, folder: Path) -> None:
+    """path.geojson."""
+    write_json(folder / "path.geojson", path_geojson(plan))
+
+
 def write_core(plan: Plan, folder: Path) -> None:
     """path.geojson and report.json."""
-    write_json(folder / "path.geojson", path_geojson(plan))
+    write_path(plan, folder)
     write_json(folder / "report.json", report(plan))
 
 
@@ -198,6 +204,17 @@ def check_output_folder(out_dir: Path) -> None:
 
 def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (write_core,)) -> Path:
     """Run every writer into a temporary folder, then move it to ``out_dir`` in one rename."""
+    with staged_folder(out_dir) as staging:
+        for write in writers:
+            write(plan, staging)
+    return Path(out_dir)
+
+
+@contextmanager
+def staged_folder(out_dir: Path) -> Iterator[Path]:
+    """A temporary folder beside ``out_dir`` to write the plan folder into, moved to
+    ``out_dir`` in one rename when the block ends, removed if it raises: the command writes
+    the sorties while the plan's score is still being computed, and report.json after."""
     out_dir = Path(out_dir)
     check_output_folder(out_dir)
     try:
@@ -207,8 +224,7 @@ def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (wr
         raise OutputError(f"{out_dir}: cannot create the folder ({exc.strerror})") from None
     try:
         staging.chmod(0o777 & ~current_umask())
-        for write in writers:
-            write(plan, staging)
+        yield staging
         _swap_in(staging, out_dir)
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)
@@ -216,7 +232,6 @@ def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (wr
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    return out_dir
 
 
 def _swap_in(staging: Path, out_dir: Path) -> None:

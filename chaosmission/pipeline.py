@@ -23,6 +23,7 @@ from chaosmission.decomposition import Decomposition, decompose
 from chaosmission.errors import PlanningError
 from chaosmission.field import Field, load_field
 from chaosmission.flight_model import FlightModel
+from chaosmission.forked import Child, run_forked
 from chaosmission.grid import Grid, rasterize, reachable
 from chaosmission.guided import (
     ACCEPT_SHARE,
@@ -204,14 +205,18 @@ def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
 
 def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None,
                original: Field | None = None,
-               on_path: Callable[[Plan], None] | None = None) -> Plan:
+               on_path: Callable[[Plan], None] | None = None, score_aside: bool = False
+               ) -> Plan:
     """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`.
 
     ``original`` is the user's field when ``source`` is its simplified (fence-fitted)
     version: every leg is then checked against both. ``on_path`` is called with the plan
-    once its path is gated and measured, before the predictability score is computed
-    (that plan has none; the plan returned is the same with the score): the command starts
-    the preview then, so that the picture renders while the score is computed.
+    once its path is gated and measured, before the predictability score is awaited (that
+    plan has none; the plan returned is the same with the score): the command starts the
+    preview and writes the sorties then. With ``score_aside`` the score is computed by a
+    child process forked as soon as the path exists (:mod:`chaosmission.forked`; here,
+    where none can fork), so that the gate, the metrics and ``on_path`` run beside it: it
+    is the observer replaying the whole planning, a tenth of a large field's command.
     """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}
@@ -244,22 +249,43 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         settings.order, rng, policy,
         complete=until is not None if settings.complete is None else settings.complete,
         targets=_targets(settings, parts)))
-    xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
-    original_local = None if original is None else project_field(
-        original.geofence, original.nofly, original.home, local.frame)
-    checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local, original_local))
-    metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
-                                                         settings.flight_model))
-    lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
-    plan = Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
-                checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces, None)
-    if on_path is not None:
-        on_path(plan)
-    if record is None:
-        return plan
-    return replace(plan, predictability=_timed(timings, "predictability", lambda: replace(
+    score = None if record is None else (lambda: replace(
         pooled_score([record], [settings.flight_model.leg_times(path.uv)]),
-        corridor_share=corridor_share(parts, settings.swath_m))))
+        corridor_share=corridor_share(parts, settings.swath_m)))
+    scoring = run_forked(score, "chaosmission-score", "predictability score") if (
+        score is not None and score_aside) else None
+    try:
+        xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
+        original_local = None if original is None else project_field(
+            original.geofence, original.nofly, original.home, local.frame)
+        checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local,
+                                                              original_local))
+        metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
+                                                             settings.flight_model))
+        lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
+        plan = Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
+                    checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces,
+                    None)
+        if on_path is not None:
+            on_path(plan)
+        if score is None:
+            return plan
+        return replace(plan, predictability=_scored(timings, score, scoring))
+    finally:
+        if scoring is not None:
+            scoring.close()
+
+
+def _scored(timings: dict[str, float], score: Callable[[], Predictability],
+            scoring: Child | None) -> Predictability:
+    """The score: the child's answer (its seconds as the stage's, and the wait for it), or
+    computed here."""
+    if scoring is None:
+        return _timed(timings, "predictability", score)
+    start = time.perf_counter()
+    value, timings["predictability"] = scoring.answer(PlanningError, "cannot score the plan")
+    timings["predictability_wait"] = time.perf_counter() - start
+    return value
 
 
 def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None

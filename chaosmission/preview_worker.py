@@ -9,40 +9,35 @@ into memory and sends the bytes back; the main process writes them into the plan
 staging directory with every other file, so the worker never touches the output and a
 failure anywhere still leaves no partial folder. The picture is the same bytes either way.
 
-The worker is a fork, which is only safe in a process with one thread: a lock another thread
-holds at the fork stays held in the child for ever. Where there is more than one thread, or
-no fork (Windows, macOS's default), the preview is rendered in the main process, as before.
+The worker is a fork (:mod:`chaosmission.forked`), which is only safe in a process with one
+thread. Where there is more than one thread, or no fork (Windows, macOS's default), the
+preview is rendered in the main process, as before.
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import pickle
-import signal
 import tempfile
-import threading
-import time
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from chaosmission.forked import Child, reply
 from chaosmission.outputs import OutputError
 
 if TYPE_CHECKING:
     from chaosmission.pipeline import Plan
     from chaosmission.sorties import Patrol
 
-# How long the main process waits for the picture once it has written everything else: far
-# above the seconds a 16 km² field takes, so only a hung worker reaches it.
-RESULT_TIMEOUT_S = 600.0
+WHAT = "preview.png"
 
 
 class PreviewWorker:
     """A forked process that renders one preview.png (see the module docstring)."""
 
-    def __init__(self, process: multiprocessing.process.BaseProcess, conn: Connection) -> None:
-        self._process, self._conn = process, conn
+    def __init__(self, child: Child) -> None:
+        self._child = child
         self._submitted = self._lost = False
         self._handover: Path | None = None
 
@@ -50,18 +45,8 @@ class PreviewWorker:
     def start(cls) -> PreviewWorker | None:
         """Fork the worker, or None where forking is not safe, not available or fails (the
         preview is then rendered inline)."""
-        if threading.active_count() > 1 or "fork" not in multiprocessing.get_all_start_methods():
-            return None
-        context = multiprocessing.get_context("fork")
-        try:
-            ours, theirs = context.Pipe()
-            process = context.Process(target=_serve, args=(theirs,), daemon=True,
-                                      name="chaosmission-preview")
-            process.start()
-        except OSError:  # out of processes or memory
-            return None
-        theirs.close()
-        return cls(process, ours)
+        child = Child.fork(_serve, "chaosmission-preview", WHAT)
+        return None if child is None else cls(child)
 
     @property
     def submitted(self) -> bool:
@@ -79,7 +64,7 @@ class PreviewWorker:
             self._handover = Path(name)
             with os.fdopen(fd, "wb") as handover:
                 pickle.dump((plan, patrol), handover, protocol=pickle.HIGHEST_PROTOCOL)
-            self._conn.send(name)
+            self._child.conn.send(name)
         except OSError:
             self._lost = True
 
@@ -87,35 +72,21 @@ class PreviewWorker:
         """The PNG and the seconds the worker spent rendering it; the worker is done after.
 
         Raises OutputError if the worker failed, died or did not answer in time."""
+        if not self._submitted:
+            self.close()
+            raise OutputError(f"{WHAT}: internal error (no plan was sent to the preview "
+                              "worker)")
+        if self._lost:
+            self._child.close()  # its answer would never come: reported as a dead worker
         try:
-            if not self._submitted:
-                raise OutputError("preview.png: internal error (no plan was sent to the "
-                                  "preview worker)")
-            if self._lost:
-                raise EOFError
-            if not self._conn.poll(RESULT_TIMEOUT_S):
-                raise OutputError(f"preview.png: the preview worker did not answer within "
-                                  f"{RESULT_TIMEOUT_S:.0f} s")
-            status, payload, seconds = self._conn.recv()
-        except (EOFError, OSError):
-            raise OutputError("preview.png: the preview worker died before it finished "
-                              "(out of memory?)") from None
+            return self._child.answer(OutputError, "cannot render the preview")
         finally:
             self.close()
-        if status != "ok":
-            raise OutputError(f"preview.png: cannot render the preview ({payload})")
-        return payload, seconds
 
     def close(self) -> None:
         """Stop the worker if it still runs (also when the command failed before), and
         remove the hand-over file if the worker did not."""
-        self._conn.close()
-        if self._process.is_alive():
-            self._process.terminate()
-        self._process.join(timeout=5.0)
-        if self._process.is_alive():  # stopped, not dead: SIGTERM waits
-            self._process.kill()
-            self._process.join()
+        self._child.close()
         if self._handover is not None:
             self._handover.unlink(missing_ok=True)
 
@@ -123,7 +94,6 @@ class PreviewWorker:
 def _serve(conn: Connection) -> None:
     """The worker: import matplotlib now, render when the plan arrives, and send back the
     PNG or the one-line reason it could not."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to report
     try:
         from chaosmission.preview import preview_png
     except Exception as exc:  # noqa: BLE001 - reported once the command asks
@@ -132,15 +102,13 @@ def _serve(conn: Connection) -> None:
         name = conn.recv()
     except (EOFError, OSError):  # the command failed before it had a plan
         return
-    start = time.perf_counter()
-    try:
+
+    def render() -> bytes:
         with open(name, "rb") as handover:
             plan, patrol = pickle.load(handover)
         os.unlink(name)
         if preview_png is None:
             raise failure
-        png = preview_png(plan, patrol)
-    except Exception as exc:  # noqa: BLE001 - sent back and raised there as one line
-        conn.send(("error", f"{type(exc).__name__}: {exc}", 0.0))
-        return
-    conn.send(("ok", png, time.perf_counter() - start))
+        return preview_png(plan, patrol)
+
+    reply(conn, render)

@@ -3,6 +3,8 @@ a hole, a rotated rectangle) and a hypothesis strategy for random fields with no
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +27,16 @@ PAPER_FIELD = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100),
 @pytest.fixture
 def paper_field() -> LocalField:
     return PAPER_FIELD
+
+
+def run_fresh(code: str) -> str:
+    """Run ``code`` in a fresh interpreter at the repository's top; its stdout. Work is
+    only forked from a process with one thread (chaosmission.forked), and the test session
+    has others (the mock vehicles' servers)."""
+    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    return done.stdout.strip()
 
 
 def rotated_rectangle(width: float, height: float, angle_deg: float) -> shapely.Polygon:

@@ -6,14 +6,11 @@ The worker is only forked from a process with one thread, and the test session h
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import threading
-from pathlib import Path
 
 from chaosmission.preview_worker import PreviewWorker
+from tests.conftest import run_fresh as run_after
 
-REPO = Path(__file__).resolve().parents[1]
 PLAN = """
 from dataclasses import replace
 from chaosmission.outputs import OutputError
@@ -31,17 +28,14 @@ assert worker is not None, "no worker in a fresh single-threaded process"
 
 def run_fresh(code: str) -> str:
     """Run ``code`` after PLAN in a fresh interpreter; its stdout."""
-    done = subprocess.run([sys.executable, "-c", PLAN + code], cwd=REPO, capture_output=True,
-                          text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    return done.stdout.strip()
+    return run_after(PLAN + code)
 
 
 def test_the_worker_renders_the_same_bytes():
     assert run_fresh("""
 worker.submit(plan, patrol)
 png, seconds = worker.result()
-print(png == preview_png(plan, patrol), seconds > 0, worker._process.is_alive())
+print(png == preview_png(plan, patrol), seconds > 0, worker._child.process.is_alive())
 """) == "True True False"
 
 
@@ -58,8 +52,8 @@ except OutputError as exc:
 
 def test_a_dead_worker_is_an_error():
     out = run_fresh("""
-worker._process.kill()
-worker._process.join()
+worker._child.process.kill()
+worker._child.process.join()
 worker.submit(plan, patrol)
 try:
     worker.result()
@@ -74,13 +68,13 @@ def test_handing_over_never_waits_for_the_worker():
     survives close(), and its hand-over file is removed."""
     out = run_fresh("""
 import os, signal, time
-os.kill(worker._process.pid, signal.SIGSTOP)
+os.kill(worker._child.process.pid, signal.SIGSTOP)
 start = time.perf_counter()
 worker.submit(plan, patrol)
 waited = time.perf_counter() - start
 handover = worker._handover
 worker.close()
-print(waited < 1.0, worker._process.is_alive(), handover.exists())
+print(waited < 1.0, worker._child.process.is_alive(), handover.exists())
 """)
     assert out == "True False False"
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from contextlib import ExitStack
 from pathlib import Path
 
 from chaosmission.coverage import ORDERS
@@ -11,7 +12,7 @@ from chaosmission.errors import ChaosmissionError
 from chaosmission.exports import add_mission_options, exporter_from, load_fitted_field
 from chaosmission.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.metrics import DEFAULT_SWATH_M
-from chaosmission.outputs import check_output_folder, write_core, write_plan_folder
+from chaosmission.outputs import check_output_folder, staged_folder, write_path
 from chaosmission.pipeline import (
     DEFAULT_FENCE_MARGIN_M,
     DEFAULT_N1,
@@ -185,11 +186,22 @@ def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
     given, fitted, fit, timings = load_fitted_field(
         args.field, getattr(args, "max_fence_items", None), settings)
     exporter = exporter_from(args, fit)  # refuses bad mission options first
-    with exporter.preview_in_background():
+    with exporter.preview_in_background(), ExitStack() as folder:
+        staging: list[Path] = []  # created once there is a path to write, not before
+
+        def on_path(plan: Plan) -> None:
+            """What needs the path but not its score, done while a child computes that."""
+            exporter.send_preview(plan)
+            staging.append(folder.enter_context(staged_folder(out_dir)))
+            for write in (write_path, *exporter.path_writers()):
+                write(plan, staging[0])
+
         plan = plan_field(fitted, settings, original=None if fitted is given else given,
-                          on_path=exporter.send_preview)
+                          on_path=on_path, score_aside=True)
         plan.timings_s.update(timings)
-        return plan, write_plan_folder(plan, out_dir, [write_core, *exporter.writers()])
+        for write in exporter.report_writers():
+            write(plan, staging[0])
+    return plan, out_dir
 
 
 def run(args: argparse.Namespace) -> int:

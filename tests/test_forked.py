@@ -1,0 +1,132 @@
+"""Work done in a forked child: the plan's score computed beside the rest of the command is
+the score computed inline, and a child that fails, dies or is left over never passes as
+success.
+
+Children are only forked from a process with one thread, and the test session has others
+(the mock vehicles' servers), so these tests run in a fresh interpreter each."""
+
+from __future__ import annotations
+
+import threading
+
+from chaosmission.forked import Child, run_forked
+from tests.conftest import run_fresh as run_after
+
+SETUP = """
+import multiprocessing, os
+import chaosmission.pipeline as pipeline
+from chaosmission.errors import PlanningError
+from chaosmission.pipeline import PlanSettings, plan_field
+from tests.conftest import PAPER_FIELD
+settings = PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0)
+"""
+
+
+def run_fresh(code: str) -> str:
+    """Run ``code`` after SETUP in a fresh interpreter; its stdout."""
+    return run_after(SETUP + code)
+
+
+def test_the_score_computed_aside_is_the_score_computed_inline():
+    out = run_fresh("""
+aside = plan_field(PAPER_FIELD, settings, score_aside=True)
+inline = plan_field(PAPER_FIELD, settings)
+print(repr(aside.predictability) == repr(inline.predictability),  # nan != nan
+      aside.predictability is not None,
+      "predictability_wait" in aside.timings_s, "predictability_wait" in inline.timings_s,
+      len(multiprocessing.active_children()))
+""")
+    assert out == "True True True False 0"
+
+
+def test_on_path_runs_while_the_child_scores():
+    """The command writes the sorties in ``on_path``: the child is working by then."""
+    out = run_fresh("""
+seen = []
+plan_field(PAPER_FIELD, settings, score_aside=True,
+           on_path=lambda plan: seen.append(len(multiprocessing.active_children())))
+print(seen)
+""")
+    assert out == "[1]"
+
+
+def test_a_score_that_fails_in_the_child_is_an_error_naming_it():
+    out = run_fresh("""
+def broken(*args, **kwargs):
+    raise RuntimeError("observer lost")
+pipeline.pooled_score = broken
+try:
+    plan_field(PAPER_FIELD, settings, score_aside=True)
+except PlanningError as exc:
+    print(exc, len(multiprocessing.active_children()))
+""")
+    assert out == ("predictability score: cannot score the plan (RuntimeError: observer lost) 0")
+
+
+def test_a_child_that_dies_is_an_error():
+    out = run_fresh("""
+pipeline.pooled_score = lambda *args, **kwargs: os._exit(9)  # as the OOM killer would
+try:
+    plan_field(PAPER_FIELD, settings, score_aside=True)
+except PlanningError as exc:
+    print(exc)
+""")
+    assert out == ("predictability score: the worker process died before it finished "
+                   "(out of memory?)")
+
+
+def test_a_plan_that_fails_after_the_fork_stops_its_child():
+    out = run_fresh("""
+import time
+pipeline.pooled_score = lambda *args, **kwargs: time.sleep(60)
+def refuse(plan):
+    raise PlanningError("refused")
+try:
+    plan_field(PAPER_FIELD, settings, score_aside=True, on_path=refuse)
+except PlanningError as exc:
+    print(exc, len(multiprocessing.active_children()))
+""")
+    assert out == "refused 0"
+
+
+def test_a_child_that_does_not_answer_in_time_is_an_error():
+    out = run_fresh("""
+import time
+from chaosmission.forked import run_forked
+child = run_forked(lambda: time.sleep(60), "chaosmission-test", "test.txt")
+start = time.perf_counter()
+try:
+    child.answer(PlanningError, "cannot test", timeout_s=0.5)
+except PlanningError as exc:
+    print(exc, time.perf_counter() - start < 10, child.process.is_alive())
+""")
+    assert out == "test.txt: the worker process did not answer within 0.5 s True False"
+
+
+def test_no_fork_while_another_thread_runs():
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert run_forked(lambda: 1, "chaosmission-test", "test") is None
+        assert Child.fork(lambda conn: None, "chaosmission-test", "test") is None
+    finally:
+        release.set()
+        other.join()
+
+
+def test_a_plan_command_whose_score_fails_writes_nothing(tmp_path):
+    """The sorties are written while the child scores: a score that fails after that still
+    leaves no folder, and no staging folder beside it."""
+    out = run_fresh(f"""
+import contextlib, io
+from chaosmission.cli import main
+pipeline.pooled_score = lambda *args, **kwargs: 1 / 0
+stderr = io.StringIO()
+with contextlib.redirect_stderr(stderr):
+    code = main(["plan", "missions/farm.geojson", "--seed", "3",
+                 "--out", {str(tmp_path / "out")!r}])
+print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
+""")
+    assert out == ("2 chaosmission: predictability score: cannot score the plan "
+                   "(ZeroDivisionError: division by zero) []")
