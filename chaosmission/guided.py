@@ -531,11 +531,14 @@ class GuidedPolicy:
         points[idle] = centres[nearest]
         return points
 
-    def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The next keyed candidates (``pooled`` steps of every orbit), their scores and
-        their new cells per metre."""
+    def _candidates(self, draw: Draw) -> np.ndarray:
+        """The next keyed candidates: ``pooled`` steps of every orbit."""
         states = np.vstack([self.orbits.advance() for _ in range(draw.pooled)])
-        points = self.place(states, draw, self.last)
+        return self.place(states, draw, self.last)
+
+    def _draw(self, draw: Draw) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The next keyed candidates, their scores and their new cells per metre."""
+        points = self._candidates(draw)
         return points, *self.scored(draw, self.last, points)
 
     def scored(self, draw: Draw, start: Point, points: np.ndarray
@@ -545,15 +548,23 @@ class GuidedPolicy:
         leg it may."""
         if not draw.targets:
             return self.rates(start, points)
+        return self._rated(start, points, self._flyable(draw, start, points))
+
+    def _flyable(self, draw: Draw, start: Point, points: np.ndarray) -> np.ndarray:
+        """Which legs from ``start`` an entry may fly: those in the free region."""
         starts = np.broadcast_to(np.asarray(start, float), points.shape)
         free = free_legs(self._free_region, starts, points)
         # A leg inside one rectangle is free: rectangles are convex.
         inside = np.array([t.contains(*start) for t in draw.targets])
-        free |= inside[self._blocks(draw, len(points))]
-        # Each leg's rates are its own, so only the legs that may be flown are rated.
+        return free | inside[self._blocks(draw, len(points))]
+
+    def _rated(self, start: Point, points: np.ndarray, flyable: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """``rates`` of the ``flyable`` legs, -1 (below every leg that may be flown) for
+        the others: each leg's rates are its own, so only those are rated."""
         score, per_metre = np.full(len(points), -1.0), np.full(len(points), -1.0)
-        if free.any():
-            score[free], per_metre[free] = self.rates(start, points[free])
+        if flyable.any():
+            score[flyable], per_metre[flyable] = self.rates(start, points[flyable])
         return score, per_metre
 
     def rates(self, start: Point, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -584,9 +595,13 @@ class GuidedPolicy:
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
             points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw, start)
-            score, per_metre = (r.reshape(sets, k) for r in self.scored(draw, start, points))
             if draw.keyed:
-                score = self._one_target(draw, score, rng.uniform(size=sets))
+                flyable = self._flyable(draw, start, points).reshape(sets, k)
+                flyable = self._one_target(draw, flyable, rng.uniform(size=sets))
+                rated = self._rated(start, points, flyable.reshape(-1))
+            else:
+                rated = self.scored(draw, start, points)
+            score, per_metre = (r.reshape(sets, k) for r in rated)
             points = points.reshape(sets, k, 2)
             flown = (per_metre.max(axis=1) >= draw.bar) & (score.max(axis=1) >= 0.0)
             index = pick(points[flown], score[flown], away_from, self._share(draw))
@@ -605,16 +620,17 @@ class GuidedPolicy:
                               away_from)
         return geometric_median(chosen) if len(chosen) else np.array(draw.rect.centre)
 
-    def _one_target(self, draw: Draw, score: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``score`` (sets, k) with the candidates of all targets but one per set set to
-        -1: the one is uniform (by ``u`` in [0, 1) per set) among the targets with a
-        candidate that may be flown."""
-        block = self._blocks(draw, score.shape[1])
+    def _one_target(self, draw: Draw, flyable: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``flyable`` (sets, k) with the candidates of all targets but one per set left
+        out: the one is uniform (by ``u`` in [0, 1) per set) among the targets with a
+        candidate that may be flown. Drawn before the candidates are rated, so that only
+        the chosen target's are: a walk's entry offers up to a handful of next stops."""
+        block = self._blocks(draw, flyable.shape[1])
         one_hot = block[None, :] == np.arange(len(draw.targets))[:, None]  # (targets, k)
-        open_ = (np.where(one_hot[None], score[:, None, :], -1.0).max(axis=2) >= 0.0)
+        open_ = (flyable[:, None, :] & one_hot[None]).any(axis=2)
         rank = np.floor(u * np.maximum(open_.sum(axis=1), 1)).astype(int)
         target = np.argmax(np.cumsum(open_, axis=1) > rank[:, None], axis=1)
-        return np.where(block[None, :] == target[:, None], score, -1.0)
+        return flyable & (block[None, :] == target[:, None])
 
     def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray) -> Point:
         """Fly the candidate the choice rule picks and re-key the orbit it came from
@@ -753,11 +769,13 @@ class GuidedPolicy:
         draw = Draw(rects[0], inset, pooled=draws * len(rects), snap=completing,
                     targets=tuple(rects), keyed=not completing,
                     accept_share=self.loose_share if completing else None)
-        points, score, _ = self._draw(draw)
-        if score.max() < 0.0:
+        points = self._candidates(draw)
+        flyable = self._flyable(draw, self.last, points)
+        if not flyable.any():
             return 0, np.empty((0, 2))
         if draw.keyed:
-            score = self._one_target(draw, score[None], np.array([self.orbits.uniform()]))[0]
+            flyable = self._one_target(draw, flyable[None], np.array([self.orbits.uniform()]))[0]
+        score, _ = self._rated(self.last, points, flyable)
         u, v = self._take(draw, points, score)
         # The stop whose rectangle holds the point (candidates are inset or snapped to
         # cell centres, so it lies inside one; the nearest, should it sit on a shared side).

@@ -311,8 +311,8 @@ def test_every_completion_leg_covers_new_cells_and_ends_where_it_was_drawn_if_it
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
     policy.begin((50.0, 50.0))
     drawn = []
-    original = policy._draw
-    monkeypatch.setattr(policy, "_draw", lambda draw: drawn.append(draw) or original(draw))
+    original = policy._candidates
+    monkeypatch.setattr(policy, "_candidates", lambda draw: drawn.append(draw) or original(draw))
     halves = [Rect(0, 0, 50, 100), Rect(50, 0, 100, 100)]
     landed, centres = set(), 0
     while any(policy.has_gaps(r) for r in halves):
@@ -494,12 +494,42 @@ def test_an_entry_flies_to_one_open_target_drawn_uniformly(u, open_targets):
     policy = GuidedPolicy(grid, 5.0, key_from_seed(13), 4)
     targets = (Rect(0, 0, 10, 10), Rect(10, 0, 20, 10), Rect(20, 0, 30, 10))
     draw = Draw(targets[0], 0.0, pooled=3, targets=targets)
-    score = np.concatenate([np.full(4, 1.0 if is_open else -1.0) for is_open in open_targets])
-    kept = policy._one_target(draw, score[None], np.array([u]))[0]
+    flyable = np.repeat(np.array(open_targets, dtype=bool), 4)
+    kept = policy._one_target(draw, flyable[None], np.array([u]))[0]
     block = np.arange(12) // 4
-    chosen = set(block[kept >= 0].tolist())
+    chosen = set(block[kept].tolist())
     opened = [k for k, is_open in enumerate(open_targets) if is_open]
     assert chosen == {opened[int(u * len(opened))]}
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), start=st.tuples(st.floats(5, 95), st.floats(5, 95)))
+def test_an_entry_rates_only_its_chosen_target_and_scores_as_rating_all(seed, start):
+    """The target of a keyed entry is drawn before its candidates are rated, so only the
+    chosen one's are: the scores are those of rating every candidate that may be flown and
+    leaving out the other targets' after (as the policy did before), to the last bit."""
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100),
+                       (shapely.box(40, 40, 60, 60),), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(seed % 1000), 4,
+                          flight_model=PlanSettings().flight_model)
+    policy.begin((float(start[0]), float(start[1])) if not (
+        35 < start[0] < 65 and 35 < start[1] < 65) else (10.0, 10.0))
+    targets = (Rect(0, 0, 40, 100), Rect(60, 0, 100, 100), Rect(40, 60, 60, 100))
+    draw = Draw(targets[0], 1.0, pooled=len(targets), targets=targets, keyed=True)
+    rng = np.random.default_rng(seed)
+    points = policy.place(rng.uniform(0.0, 2 * math.pi, (16 * 12, 2)), draw, policy.last)
+    u = rng.uniform(size=16)
+    rated = []
+    rates = policy.rates
+    policy.rates = lambda start, legs: rated.append(len(legs)) or rates(start, legs)
+    flyable = policy._flyable(draw, policy.last, points).reshape(16, 12)
+    chosen = policy._one_target(draw, flyable, u)
+    score, _ = policy._rated(policy.last, points, chosen.reshape(-1))
+    every = policy.scored(draw, policy.last, points)[0].reshape(16, 12)
+    assert rated[0] == chosen.sum() and rated[1] == flyable.sum()
+    assert np.array_equal(score.reshape(16, 12), np.where(chosen, every, -1.0))
+    assert (chosen.sum(axis=1) <= 4).all()  # one target's four candidates at most per set
 
 
 def test_only_a_subregion_twelve_swaths_across_is_lapped():
