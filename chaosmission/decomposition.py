@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from chaosmission.arrays import run_heads, run_tails
+from chaosmission.errors import PlanningError
+from chaosmission.forked import run_forked
 from chaosmission.grid import Grid, piece_windows, row_runs
 
 PAPER_DIRECTIONS = ("top_bottom", "bottom_top", "left_right", "right_left")
@@ -454,23 +456,44 @@ def _transpose(boxes: list[Box]) -> list[Box]:
     return [(j0, i0, j1, i1) for i0, j0, i1, j1 in boxes]
 
 
-def candidate_partitions(free: np.ndarray, min_cells: int = 1) -> dict[str, list[Box]]:
+# Grids from this many cells on are decomposed in two processes when asked (a tenth of a
+# second and more of work; below it the fork's few milliseconds would not pay).
+PARALLEL_CELLS = 1_000_000
+
+
+def candidate_partitions(free: np.ndarray, min_cells: int = 1, parallel: bool = False
+                         ) -> dict[str, list[Box]]:
     """Every partition considered, by name: the paper's four directions, the greedy sweeps
-    and largest-first (whose big rectangles have sides of at least ``min_cells``)."""
-    rows = chain_equal_runs(free)
-    cols = _transpose(chain_equal_runs(free.T))
-    return {
-        "top_bottom": sorted(rows, key=lambda b: (-b[3], b[0])),
-        "bottom_top": sorted(rows, key=lambda b: (b[1], b[0])),
-        "left_right": sorted(cols, key=lambda b: (b[0], -b[3])),
-        "right_left": sorted(cols, key=lambda b: (-b[2], -b[3])),
-        "greedy_rows": merge_rectangular_unions(greedy_sweep(free)),
-        "greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
-        "largest_first": largest_first(free, min_cells),
-    }
+    and largest-first (whose big rectangles have sides of at least ``min_cells``). With
+    ``parallel``, on a grid of at least ``PARALLEL_CELLS`` cells, largest-first and the
+    greedy column sweep are made by a forked child (:mod:`chaosmission.forked`) while this
+    process makes the others: the two halves take about as long (0.4 and 0.3 s on 9 M
+    cells), and the second core is idle then."""
+    def aside() -> dict[str, list[Box]]:
+        return {"greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
+                "largest_first": largest_first(free, min_cells)}
+
+    child = run_forked(aside, "chaosmission-decompose", "decomposition") if (
+        parallel and free.size >= PARALLEL_CELLS) else None
+    try:
+        rows = chain_equal_runs(free)
+        cols = _transpose(chain_equal_runs(free.T))
+        partitions = {
+            "top_bottom": sorted(rows, key=lambda b: (-b[3], b[0])),
+            "bottom_top": sorted(rows, key=lambda b: (b[1], b[0])),
+            "left_right": sorted(cols, key=lambda b: (b[0], -b[3])),
+            "right_left": sorted(cols, key=lambda b: (-b[2], -b[3])),
+            "greedy_rows": merge_rectangular_unions(greedy_sweep(free)),
+        }
+        return {**partitions, **(aside() if child is None else child.answer(
+            PlanningError, "cannot search the partitions")[0])}
+    finally:
+        if child is not None:
+            child.close()
 
 
-def decompose(grid: Grid, min_side_m: float = 0.0, method: str = "best") -> Decomposition:
+def decompose(grid: Grid, min_side_m: float = 0.0, method: str = "best",
+              parallel: bool = False) -> Decomposition:
     """Partition the free cells into sub-regions and build their adjacency graph.
 
     ``method`` is "paper" (fewest sub-regions over the paper's four directions), "best" or
@@ -479,10 +502,10 @@ def decompose(grid: Grid, min_side_m: float = 0.0, method: str = "best") -> Deco
     pattern), then the fewest sub-regions, the paper's on a tie: on a field with slanted
     edges the paper's merge cuts everything into one-row strips, which no chaotic pattern
     covers well. Sub-regions with a side shorter than ``min_side_m`` are reported in
-    ``small``.
+    ``small``. ``parallel``: see :func:`candidate_partitions`.
     """
     min_cells = max(1, int(np.ceil(min_side_m / grid.resolution_m - 1e-9)))
-    candidates = candidate_partitions(grid.free, min_cells)
+    candidates = candidate_partitions(grid.free, min_cells, parallel)
     if method == "paper":
         method = min(PAPER_DIRECTIONS, key=lambda n: len(candidates[n]))
     elif method == "best":

@@ -205,7 +205,7 @@ def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
 
 def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None,
                original: Field | None = None,
-               on_path: Callable[[Plan], None] | None = None, score_aside: bool = False
+               on_path: Callable[[Plan], None] | None = None, parallel: bool = False
                ) -> Plan:
     """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`.
 
@@ -213,10 +213,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     version: every leg is then checked against both. ``on_path`` is called with the plan
     once its path is gated and measured, before the predictability score is awaited (that
     plan has none; the plan returned is the same with the score): the command starts the
-    preview and writes the sorties then. With ``score_aside`` the score is computed by a
-    child process forked as soon as the path exists (:mod:`chaosmission.forked`; here,
-    where none can fork), so that the gate, the metrics and ``on_path`` run beside it: it
-    is the observer replaying the whole planning, a tenth of a large field's command.
+    preview and writes the sorties then. With ``parallel``, work that needs nothing more is
+    done by child processes forked for it (:mod:`chaosmission.forked`; here, where none can
+    fork): on a large grid the largest-first partition beside the others, and the score as
+    soon as the path exists, so that the gate, the metrics and ``on_path`` run beside it
+    (it is the observer replaying the whole planning, a tenth of a large field's command).
     """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}
@@ -236,7 +237,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         settings.grid_angle)))
     grid = kept.grid
     parts = _timed(timings, "decompose", lambda: decompose(
-        grid, min_side_m=settings.swath_m, method=settings.decomposition))
+        grid, min_side_m=settings.swath_m, method=settings.decomposition, parallel=parallel))
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
     rng = np.random.default_rng(seed)
     start = _start_point(parts, local, settings, rng)
@@ -253,7 +254,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         pooled_score([record], [settings.flight_model.leg_times(path.uv)]),
         corridor_share=corridor_share(parts, settings.swath_m)))
     scoring = run_forked(score, "chaosmission-score", "predictability score") if (
-        score is not None and score_aside) else None
+        score is not None and parallel) else None
     try:
         xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
         original_local = None if original is None else project_field(

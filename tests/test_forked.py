@@ -29,7 +29,7 @@ def run_fresh(code: str) -> str:
 
 def test_the_score_computed_aside_is_the_score_computed_inline():
     out = run_fresh("""
-aside = plan_field(PAPER_FIELD, settings, score_aside=True)
+aside = plan_field(PAPER_FIELD, settings, parallel=True)
 inline = plan_field(PAPER_FIELD, settings)
 print(repr(aside.predictability) == repr(inline.predictability),  # nan != nan
       aside.predictability is not None,
@@ -43,7 +43,7 @@ def test_on_path_runs_while_the_child_scores():
     """The command writes the sorties in ``on_path``: the child is working by then."""
     out = run_fresh("""
 seen = []
-plan_field(PAPER_FIELD, settings, score_aside=True,
+plan_field(PAPER_FIELD, settings, parallel=True,
            on_path=lambda plan: seen.append(len(multiprocessing.active_children())))
 print(seen)
 """)
@@ -56,7 +56,7 @@ def broken(*args, **kwargs):
     raise RuntimeError("observer lost")
 pipeline.pooled_score = broken
 try:
-    plan_field(PAPER_FIELD, settings, score_aside=True)
+    plan_field(PAPER_FIELD, settings, parallel=True)
 except PlanningError as exc:
     print(exc, len(multiprocessing.active_children()))
 """)
@@ -67,7 +67,7 @@ def test_a_child_that_dies_is_an_error():
     out = run_fresh("""
 pipeline.pooled_score = lambda *args, **kwargs: os._exit(9)  # as the OOM killer would
 try:
-    plan_field(PAPER_FIELD, settings, score_aside=True)
+    plan_field(PAPER_FIELD, settings, parallel=True)
 except PlanningError as exc:
     print(exc)
 """)
@@ -82,7 +82,7 @@ pipeline.pooled_score = lambda *args, **kwargs: time.sleep(60)
 def refuse(plan):
     raise PlanningError("refused")
 try:
-    plan_field(PAPER_FIELD, settings, score_aside=True, on_path=refuse)
+    plan_field(PAPER_FIELD, settings, parallel=True, on_path=refuse)
 except PlanningError as exc:
     print(exc, len(multiprocessing.active_children()))
 """)
@@ -130,3 +130,22 @@ print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
 """)
     assert out == ("2 chaosmission: predictability score: cannot score the plan "
                    "(ZeroDivisionError: division by zero) []")
+
+
+def test_the_partitions_made_in_two_processes_are_the_partitions_made_in_one():
+    out = run_fresh("""
+import numpy as np
+import chaosmission.decomposition as decomposition
+from chaosmission import forked
+rng = np.random.default_rng(5)
+free = np.ones((1000, 1000), dtype=bool)  # PARALLEL_CELLS
+for i, j, h, w in rng.integers(0, 900, (40, 4)):
+    free[i:i + h % 90, j:j + w % 90] = False
+forks = []
+fork = forked.Child.fork
+forked.Child.fork = lambda *args: forks.append(args[1]) or fork(*args)
+two = decomposition.candidate_partitions(free, 10, parallel=True)
+one = decomposition.candidate_partitions(free, 10)
+print(forks, two == one, list(two) == list(one))
+""")
+    assert out == "['chaosmission-decompose'] True True"

@@ -197,7 +197,7 @@ def plan_into(args: argparse.Namespace, out_dir: Path) -> tuple[Plan, Path]:
                 write(plan, staging[0])
 
         plan = plan_field(fitted, settings, original=None if fitted is given else given,
-                          on_path=on_path, score_aside=True)
+                          on_path=on_path, parallel=True)
         plan.timings_s.update(timings)
         for write in exporter.report_writers():
             write(plan, staging[0])
