@@ -465,13 +465,14 @@ def candidate_partitions(free: np.ndarray, min_cells: int = 1, parallel: bool = 
                          ) -> dict[str, list[Box]]:
     """Every partition considered, by name: the paper's four directions, the greedy sweeps
     and largest-first (whose big rectangles have sides of at least ``min_cells``). With
-    ``parallel``, on a grid of at least ``PARALLEL_CELLS`` cells, largest-first and the
-    greedy column sweep are made by a forked child (:mod:`chaosmission.forked`) while this
-    process makes the others: the two halves take about as long (0.4 and 0.3 s on 9 M
-    cells), and the second core is idle then."""
+    ``parallel``, on a grid of at least ``PARALLEL_CELLS`` cells, largest-first is searched
+    by a forked child (:mod:`chaosmission.forked`) while this process makes the others:
+    the second core is idle then. On 9 M cells that is 0.2 s of work against 0.5 s here,
+    the split that measured best: with the greedy column sweep in the child too (0.4 s
+    against 0.3 s) this process waited for it, and the stage took 0.78 s instead of 0.70
+    (1.06 s in one process)."""
     def aside() -> dict[str, list[Box]]:
-        return {"greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
-                "largest_first": largest_first(free, min_cells)}
+        return {"largest_first": largest_first(free, min_cells)}
 
     child = run_forked(aside, "chaosmission-decompose", "decomposition") if (
         parallel and free.size >= PARALLEL_CELLS) else None
@@ -484,6 +485,7 @@ def candidate_partitions(free: np.ndarray, min_cells: int = 1, parallel: bool = 
             "left_right": sorted(cols, key=lambda b: (b[0], -b[3])),
             "right_left": sorted(cols, key=lambda b: (-b[2], -b[3])),
             "greedy_rows": merge_rectangular_unions(greedy_sweep(free)),
+            "greedy_columns": merge_rectangular_unions(_transpose(greedy_sweep(free.T))),
         }
         return {**partitions, **(aside() if child is None else child.answer(
             PlanningError, "cannot search the partitions")[0])}
