@@ -11,13 +11,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
-from collections.abc import Sequence
+import threading
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 
 from chaosmission.errors import ChaosmissionError
 
 COMMANDS = ("plan", "show", "upload", "fly", "sim")
 INTERNAL_ERROR = 70  # EX_SOFTWARE
+TERMINATING = ("SIGTERM", "SIGHUP")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,11 +43,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP (the terminal closed): the command stops as it does for Ctrl-C,
+    its staging folder removed and its child processes stopped, instead of dying at once
+    and leaving them behind."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _terminate(signum: int, frame: object) -> None:
+    raise Terminated(signum)
+
+
+@contextmanager
+def _stopping_on_termination() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` where they would end
+    the process (one the user's shell ignores, as under nohup, stays ignored); the handlers
+    are put back after. Signal handlers belong to the main thread: elsewhere, nothing."""
+    installed = {}
+    if threading.current_thread() is threading.main_thread():
+        for name in TERMINATING:
+            signum = getattr(signal, name, None)
+            if signum is not None and signal.getsignal(signum) is signal.SIG_DFL:
+                installed[signum] = signal.signal(signum, _terminate)
+    try:
+        yield
+    finally:
+        for signum, previous in installed.items():
+            signal.signal(signum, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return int(args.run(args) or 0)
+        with _stopping_on_termination():
+            return int(args.run(args) or 0)
     except ChaosmissionError as exc:
         for line in str(exc).splitlines():  # several problems: one line each
             print(f"chaosmission: {line}", file=sys.stderr)
@@ -51,6 +88,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("chaosmission: interrupted", file=sys.stderr)
         return 130
+    except Terminated as exc:
+        print(f"chaosmission: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
+        return 128 + exc.signum
     except Exception as exc:  # a bug: still one line, and nothing was written (see outputs)
         print(f"chaosmission: internal error ({type(exc).__name__}: {exc}); please report "
               "it with the command line", file=sys.stderr)

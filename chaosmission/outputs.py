@@ -13,7 +13,7 @@ import math
 import re
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -27,8 +27,6 @@ from chaosmission.decomposition import Rect
 from chaosmission.errors import ChaosmissionError
 from chaosmission.pipeline import Plan
 from chaosmission.transitions import SafetyZone
-
-Writer = Callable[[Plan, Path], None]
 
 
 class OutputError(ChaosmissionError):
@@ -180,12 +178,6 @@ def write_path(plan: Plan, folder: Path) -> None:
     write_json(folder / "path.geojson", path_geojson(plan))
 
 
-def write_core(plan: Plan, folder: Path) -> None:
-    """path.geojson and report.json."""
-    write_path(plan, folder)
-    write_json(folder / "report.json", report(plan))
-
-
 # What a plan folder holds; a folder holding anything else is never replaced.
 OUTPUT_NAME = re.compile(r"(path\.geojson|report\.json|preview\.png|"
                          r"sortie-\d{2,}\.(plan|waypoints|geojson))")
@@ -200,14 +192,6 @@ def check_output_folder(out_dir: Path) -> None:
         if foreign:
             raise OutputError(f"{out_dir}: folder exists and is not a chaosmission output "
                               f"(it holds {foreign[0]}); choose an empty or new --out folder")
-
-
-def write_plan_folder(plan: Plan, out_dir: Path, writers: Iterable[Writer] = (write_core,)) -> Path:
-    """Run every writer into a temporary folder, then move it to ``out_dir`` in one rename."""
-    with staged_folder(out_dir) as staging:
-        for write in writers:
-            write(plan, staging)
-    return Path(out_dir)
 
 
 @contextmanager

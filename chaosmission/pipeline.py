@@ -214,10 +214,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     once its path is gated and measured, before the predictability score is awaited (that
     plan has none; the plan returned is the same with the score): the command starts the
     preview and writes the sorties then. With ``parallel``, work that needs nothing more is
-    done by child processes forked for it (:mod:`chaosmission.forked`; here, where none can
-    fork): on a large grid the largest-first partition beside the others, and the score as
-    soon as the path exists, so that the gate, the metrics and ``on_path`` run beside it
-    (it is the observer replaying the whole planning, a tenth of a large field's command).
+    done by child processes forked for it (:mod:`chaosmission.forked`; where none can be
+    forked, in this process): on a large grid the largest-first partition beside the
+    others, and the score as soon as the path exists, so that the gate, the metrics and
+    ``on_path`` run beside it (it is the observer replaying the whole planning, a tenth of a
+    large field's command).
     """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}

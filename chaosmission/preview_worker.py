@@ -79,7 +79,7 @@ class PreviewWorker:
         if self._lost:
             self._child.close()  # its answer would never come: reported as a dead worker
         try:
-            return self._child.answer(OutputError, "cannot render the preview")
+            return self._child.answer(OutputError, "cannot render the preview", OutputError)
         finally:
             self.close()
 

@@ -7,9 +7,17 @@ Children are only forked from a process with one thread, and the test session ha
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import threading
+import time
+
+import pytest
 
 from chaosmission.forked import Child, run_forked
+from tests.conftest import REPO
 from tests.conftest import run_fresh as run_after
 
 SETUP = """
@@ -50,17 +58,27 @@ print(seen)
     assert out == "[1]"
 
 
-def test_a_score_that_fails_in_the_child_is_an_error_naming_it():
-    out = run_fresh("""
+@pytest.mark.parametrize(("raised", "caught", "expected"), [
+    ('KeyError("observer lost")', "RuntimeError",
+     "RuntimeError predictability score: cannot score the plan (KeyError: 'observer lost')"),
+    ('SortieError("sub-region 3 is out of reach")', "SortieError",
+     "SortieError sub-region 3 is out of reach"),
+])
+def test_what_the_child_raises_is_raised_in_the_command(raised, caught, expected):
+    """A chaosmission error as itself (its class, message and exit code); any other as a
+    bug naming what the child made, which the CLI reports as an internal error, as it
+    would have had the score been computed in the command's own process."""
+    out = run_fresh(f"""
+from chaosmission.sorties import SortieError
 def broken(*args, **kwargs):
-    raise RuntimeError("observer lost")
+    raise {raised}
 pipeline.pooled_score = broken
 try:
     plan_field(PAPER_FIELD, settings, parallel=True)
-except PlanningError as exc:
-    print(exc, len(multiprocessing.active_children()))
+except {caught} as exc:
+    print(type(exc).__name__, exc, len(multiprocessing.active_children()))
 """)
-    assert out == ("predictability score: cannot score the plan (RuntimeError: observer lost) 0")
+    assert out == f"{expected} 0"
 
 
 def test_a_child_that_dies_is_an_error():
@@ -117,7 +135,7 @@ def test_no_fork_while_another_thread_runs():
 
 def test_a_plan_command_whose_score_fails_writes_nothing(tmp_path):
     """The sorties are written while the child scores: a score that fails after that still
-    leaves no folder, and no staging folder beside it."""
+    leaves no folder, and no staging folder beside it; a bug is reported as one."""
     out = run_fresh(f"""
 import contextlib, io
 from chaosmission.cli import main
@@ -128,8 +146,9 @@ with contextlib.redirect_stderr(stderr):
                  "--out", {str(tmp_path / "out")!r}])
 print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
 """)
-    assert out == ("2 chaosmission: predictability score: cannot score the plan "
-                   "(ZeroDivisionError: division by zero) []")
+    assert out == ("70 chaosmission: internal error (RuntimeError: predictability score: "
+                   "cannot score the plan (ZeroDivisionError: division by zero)); please "
+                   "report it with the command line []")
 
 
 def test_the_partitions_made_in_two_processes_are_the_partitions_made_in_one():
@@ -149,3 +168,35 @@ one = decomposition.candidate_partitions(free, 10)
 print(forks, two == one, list(two) == list(one))
 """)
     assert out == "['chaosmission-decompose'] True True"
+
+
+@pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
+def test_a_plan_command_stopped_by_a_signal_leaves_nothing_behind(tmp_path, name):
+    """Stopped while its child scores (the staging folder holds the sorties by then): one
+    line, exit 128 + the signal, no folder, no staging folder, no process left."""
+    driver = tmp_path / "driver.py"
+    driver.write_text(f"""
+import os, sys, time
+import chaosmission.pipeline as pipeline
+def slow(*args, **kwargs):
+    open({str(tmp_path / "child.pid")!r}, "w").write(str(os.getpid()))
+    time.sleep(60)
+pipeline.pooled_score = slow
+from chaosmission.cli import main
+sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3",
+               "--out", {str(tmp_path / "out")!r}]))
+""")
+    command = subprocess.Popen([sys.executable, str(driver)], cwd=REPO, text=True,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "child.pid").exists() or not any(
+            p.name.startswith(".out.") and any(p.iterdir()) for p in tmp_path.iterdir()):
+        assert time.monotonic() < deadline and command.poll() is None, command.stderr.read()
+        time.sleep(0.05)
+    command.send_signal(getattr(signal, name))
+    _, stderr = command.communicate(timeout=30)
+    assert command.returncode == 128 + getattr(signal, name)
+    assert stderr.strip().splitlines()[-1] == f"chaosmission: stopped by {name}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["child.pid", "driver.py"]
+    with pytest.raises(ProcessLookupError):
+        os.kill(int((tmp_path / "child.pid").read_text()), 0)
