@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import tempfile
@@ -198,12 +199,15 @@ def check_output_folder(out_dir: Path) -> None:
 def staged_folder(out_dir: Path) -> Iterator[Path]:
     """A temporary folder beside ``out_dir`` to write the plan folder into, moved to
     ``out_dir`` in one rename when the block ends, removed if it raises: the command writes
-    the sorties while the plan's score is still being computed, and report.json after."""
+    the sorties while the plan's score is still being computed, and report.json after. Its
+    name holds the command's process id (see :func:`remove_abandoned`)."""
     out_dir = Path(out_dir)
     check_output_folder(out_dir)
     try:
         out_dir.parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+        remove_abandoned(out_dir)
+        staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.{os.getpid()}.",
+                                        dir=out_dir.parent))
     except OSError as exc:
         raise OutputError(f"{out_dir}: cannot create the folder ({exc.strerror})") from None
     try:
@@ -216,6 +220,29 @@ def staged_folder(out_dir: Path) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+
+
+def remove_abandoned(out_dir: Path) -> None:
+    """Remove the staging folders of ``out_dir`` whose command is gone: one killed outright
+    (SIGKILL, a power cut) could not remove its own, and it holds a patrol's files, which
+    are as secret as the patrol. A folder of a process that still runs (or of another
+    user's, which this one may not signal) is left alone."""
+    abandoned = re.compile(rf"\.{re.escape(out_dir.name)}\.(\d+)\.[a-z0-9_]+")
+    for path in out_dir.parent.iterdir():
+        match = abandoned.fullmatch(path.name)
+        if match and path.is_dir() and not _running(int(match.group(1))):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _running(pid: int) -> bool:
+    """Whether a process ``pid`` exists (this user's or another's)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):  # another user's, or no process id of ours
+        return True
+    return True
 
 
 def _swap_in(staging: Path, out_dir: Path) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import pytest
 
@@ -113,3 +114,15 @@ def test_an_out_path_that_is_a_file_is_refused_before_planning(tmp_path, capsys)
     target.write_text("x")
     assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(target)]) == 2
     assert "not a folder" in capsys.readouterr().err and target.read_text() == "x"
+
+
+def test_a_killed_command_s_staging_folder_is_removed_by_the_next(tmp_path):
+    """A command killed outright cannot remove its staging folder, which holds the patrol's
+    files: the next plan into the same folder removes it, but not one whose command runs."""
+    dead, alive = tmp_path / ".out.999999999.dead1234", tmp_path / f".out.{os.getpid()}.live5678"
+    for staging in (dead, alive):
+        staging.mkdir()
+        (staging / "sortie-01.plan").write_text("{}")
+    assert main(["plan", str(MISSIONS / "paper_case.geojson"), "--seed", "1",
+                 "--out", str(tmp_path / "out")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [alive.name, "out"]
