@@ -131,15 +131,25 @@ def reply(conn: Connection, work: Callable[[], Any]) -> None:
     try:
         value = work()
     except ChaosmissionError as exc:
-        try:
-            conn.send(("refused", exc, 0.0))
-        except (pickle.PicklingError, TypeError, AttributeError):  # sent as text, then
-            conn.send(("bug", f"{type(exc).__name__}: {exc}", 0.0))
-        return
+        _send(conn, ("refused", exc, 0.0), exc)
     except Exception as exc:  # noqa: BLE001 - sent back and raised there as one line
-        conn.send(("bug", f"{type(exc).__name__}: {exc}", 0.0))
-        return
-    conn.send(("ok", value, time.perf_counter() - start))
+        _send(conn, ("bug", _reason(exc), 0.0), exc)
+    else:
+        _send(conn, ("ok", value, time.perf_counter() - start), None)
+
+
+def _send(conn: Connection, answer: tuple, cause: Exception | None) -> None:
+    """Send ``answer``; one that cannot be pickled goes as a bug, the reason its ``cause``
+    (or the pickling's own error), instead of the child dying unheard."""
+    try:
+        conn.send(answer)
+    except (pickle.PicklingError, TypeError, AttributeError) as exc:
+        conn.send(("bug", _reason(cause or exc), 0.0))
+
+
+def _reason(exc: Exception) -> str:
+    """An exception as one line: its type and message."""
+    return f"{type(exc).__name__}: {exc}"
 
 
 def run_forked(work: Callable[[], Any], name: str, what: str) -> Child | None:

@@ -322,12 +322,11 @@ class CoverageRaster:
         self._within = np.zeros((rows, cols + 1), dtype=np.int32)
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
-        self._recount(np.arange(rows), 0, max(cols - 1, 0))
+        self._recount(np.arange(rows))
 
-    def _recount(self, rows: np.ndarray, first_col: int, last_col: int) -> None:
-        """Recount ``rows`` in the tiles that columns ``first_col``..``last_col`` fall in."""
-        for tile in range(first_col // COUNT_TILE, min(last_col // COUNT_TILE + 1,
-                                                        self._tiles.shape[1])):
+    def _recount(self, rows: np.ndarray) -> None:
+        """Recount ``rows`` in every tile (a leg flown recounts only its tiles: fly_legs)."""
+        for tile in range(self._tiles.shape[1]):
             self._recount_tile(rows, tile)
         self._sum_tiles(rows)
 
@@ -603,6 +602,8 @@ class GuidedPolicy:
                 rated = self.scored(draw, start, points)
             score, per_metre = (r.reshape(sets, k) for r in rated)
             points = points.reshape(sets, k, 2)
+            # A keyed set's per_metre is its chosen target's alone; with the bar of 0 every
+            # keyed draw (an entry) has, it passes exactly where any candidate may be flown.
             flown = (per_metre.max(axis=1) >= draw.bar) & (score.max(axis=1) >= 0.0)
             index = pick(points[flown], score[flown], away_from, self._share(draw))
             chosen.append(points[flown][np.arange(len(index)), index])

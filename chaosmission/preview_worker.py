@@ -9,9 +9,9 @@ into memory and sends the bytes back; the main process writes them into the plan
 staging directory with every other file, so the worker never touches the output and a
 failure anywhere still leaves no partial folder. The picture is the same bytes either way.
 
-The worker is a fork (:mod:`chaosmission.forked`), which is only safe in a process with one
-thread. Where there is more than one thread, or no fork (Windows, macOS's default), the
-preview is rendered in the main process, as before.
+The worker is a fork (:mod:`chaosmission.forked`), which is only safe on Linux, in a process
+with one thread. Elsewhere, or with more than one thread, the preview is rendered in the main
+process, as before.
 """
 
 from __future__ import annotations

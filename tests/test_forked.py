@@ -200,3 +200,15 @@ sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3",
     assert sorted(p.name for p in tmp_path.iterdir()) == ["child.pid", "driver.py"]
     with pytest.raises(ProcessLookupError):
         os.kill(int((tmp_path / "child.pid").read_text()), 0)
+
+
+def test_a_value_that_cannot_be_sent_back_is_a_bug_not_a_dead_child():
+    out = run_fresh("""
+from chaosmission.forked import run_forked
+child = run_forked(lambda: (lambda: 1), "chaosmission-test", "test.txt")
+try:
+    child.answer(PlanningError, "cannot test")
+except RuntimeError as exc:
+    print(exc)
+""")
+    assert out.startswith("test.txt: cannot test (AttributeError: Can't pickle")

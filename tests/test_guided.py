@@ -423,7 +423,7 @@ def test_legs_flown_in_a_batch_leave_the_raster_as_flown_one_by_one(seed, width,
         one.fly(tuple(start), tuple(end))
     many.fly_legs(points[:-1], points[1:])
     fresh.uncovered = many.uncovered.copy()
-    fresh._recount(np.arange(60), 0, width - 1)
+    fresh._recount(np.arange(60))
     for raster in (many, fresh):
         for table in ("uncovered", "_within", "_tiles", "_before"):
             np.testing.assert_array_equal(getattr(raster, table), getattr(one, table))
