@@ -15,12 +15,17 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from chaosmission.coverage import cover
-from chaosmission.decomposition import Rect
-from chaosmission.metrics import cumulative_length, cumulative_time, legs_reaching, path_length
-from chaosmission.pipeline import Plan, PlanSettings, plan_field
-from chaosmission.projection import LocalField, LocalFrame
-from chaosmission.routing import route
+from chaosmission.field.projection import LocalField, LocalFrame
+from chaosmission.planning.coverage import cover
+from chaosmission.planning.decomposition import Rect
+from chaosmission.planning.metrics import (
+    cumulative_length,
+    cumulative_time,
+    legs_reaching,
+    path_length,
+)
+from chaosmission.planning.pipeline import Plan, PlanSettings, plan_field
+from chaosmission.planning.routing import route
 
 REPO = Path(__file__).resolve().parents[1]
 LEVELS = (0.90, 0.95, 0.99)

@@ -4,7 +4,7 @@ paper's method, uniform random waypoints and the default (guided) method, side b
 
 Lengths are multiples of the lawnmower ideal A / w; times are multiples of A / (w V), that
 ideal flown at the cruise speed V without a single corner. Times come from the default
-firmware's flight model (PX4, 8 m/s; chaosmission.flight_model), which counts every
+firmware's flight model (PX4, 8 m/s; chaosmission.planning.flight_model), which counts every
 corner. Both count everything a drone flies: transitions, perimeter laps, the completion
 phase and the safe leg home from where the level is reached. ``guided`` is the default
 method, whose candidates are scored by new coverage per modelled second; ``guided/m`` the
@@ -44,8 +44,8 @@ from common import (  # noqa: E402
     write_csv,
 )
 
-from chaosmission.coverage import COMPLETION  # noqa: E402
-from chaosmission.metrics import cumulative_length, leg_lengths  # noqa: E402
+from chaosmission.planning.coverage import COMPLETION  # noqa: E402
+from chaosmission.planning.metrics import cumulative_length, leg_lengths  # noqa: E402
 
 # The paper's and the uniform baseline's paths are cut at this many lawnmower lengths (fewer
 # on fields over LARGE_M2, where a long baseline path costs minutes to measure); a level

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 import shapely
 
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.projection import LocalField, LocalFrame
+from chaosmission.field.projection import LocalField, LocalFrame
+from chaosmission.planning.pipeline import PlanSettings, plan_field
 
 FRAME = LocalFrame(8.55, 47.40)
 
@@ -107,7 +107,7 @@ REPO = Path(__file__).resolve().parents[1]
 # Zones per km² of the 3 km field, for the scaling fields.
 ZONE_DENSITY = 50 / 9.0
 # Peak RSS of the command's process and of the largest child it waited for (the preview
-# worker or the one computing the score, chaosmission.forked), printed at exit. The
+# worker or the one computing the score, chaosmission.core.forked), printed at exit. The
 # process's own is its VmHWM: Linux carries the parent's resident size at the fork over
 # into ru_maxrss across exec, so after the bench's own pass over a large grid every later
 # command reported at least that.
@@ -115,7 +115,8 @@ LAUNCHER = ("import atexit, re, resource, sys; from pathlib import Path; "
             "atexit.register(lambda: sys.stderr.write('PEAK_RSS_KB %s %d\\n' % (re.search("
             "r'VmHWM:\\s+(\\d+)', Path('/proc/self/status').read_text()).group(1), "
             "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss))); "
-            "from chaosmission.cli import main; sys.argv[0] = 'chaosmission'; sys.exit(main())")
+            "from chaosmission.cli.main import main; sys.argv[0] = 'chaosmission'; "
+            "sys.exit(main())")
 
 
 def field_file(field: LocalField, path: Path) -> Path:
@@ -149,14 +150,14 @@ def command_cases(sizes: list[float], folder: Path) -> list[tuple[str, Path]]:
 def pip_pass_s(path: Path) -> tuple[float, int]:
     """One point-in-polygon pass over the grid the CLI plans this field on (its margins
     and PX4's tracking allowance), and the number of cells."""
-    from chaosmission.field import load_field
-    from chaosmission.grid import rasterize
-    from chaosmission.pipeline import (
+    from chaosmission.field.projection import project_field
+    from chaosmission.field.reader import load_field
+    from chaosmission.planning.grid import rasterize
+    from chaosmission.planning.pipeline import (
         DEFAULT_FENCE_MARGIN_M,
         DEFAULT_NOFLY_MARGIN_M,
         tracking_allowance,
     )
-    from chaosmission.projection import project_field
 
     field = load_field(str(path))
     local = project_field(field.geofence, field.nofly, field.home)
@@ -237,7 +238,7 @@ def command_main(sizes: list[float]) -> None:
 
 def imports_main() -> None:
     """What each heavy import costs, alone, in a fresh interpreter."""
-    for what in ("chaosmission.cli; chaosmission.cli.build_parser()", "numpy", "shapely",
+    for what in ("chaosmission.cli.main; chaosmission.cli.main.build_parser()", "numpy", "shapely",
                  "pyproj", "matplotlib.figure",
                  "mavsdk.asyncio", "pymavlink.dialects.v20.common"):
         code = f"import time; t = time.perf_counter(); import {what}; " \

@@ -8,7 +8,7 @@ seed. Before every waypoint it predicts the next one as well as it can:
 * paper: it inverts the affine map of the (noisy) current waypoint and steps the map;
 * uniform random waypoints: the centre of the rectangle (the geometric median of a
   uniform point);
-* guided: chaosmission.predictability's observer, the one a plan's report.json scores
+* guided: chaosmission.planning.predictability's observer, the one a plan's report.json scores
   itself with, here on every waypoint.
 
 The baseline (issue 11) is the best guess of an observer who knows the field and the
@@ -52,16 +52,16 @@ from common import (  # noqa: E402
     write_csv,
 )
 
-from chaosmission.chaos import iterate  # noqa: E402
-from chaosmission.coverage import PaperPolicy, cover  # noqa: E402
-from chaosmission.guided import (  # noqa: E402
+from chaosmission.planning.chaos import iterate  # noqa: E402
+from chaosmission.planning.coverage import PaperPolicy, cover  # noqa: E402
+from chaosmission.planning.guided import (  # noqa: E402
     ACCEPT_SHARE,
     CORRIDOR_SWATHS,  # noqa: E402
     DEFAULT_CANDIDATES,
     key_from_seed,
 )
-from chaosmission.pipeline import STEALTH  # noqa: E402
-from chaosmission.predictability import (  # noqa: E402
+from chaosmission.planning.pipeline import STEALTH  # noqa: E402
+from chaosmission.planning.predictability import (  # noqa: E402
     CORRIDOR_NOTE_SHARE,
     NOISE_M,
     PHASES,
@@ -73,7 +73,7 @@ from chaosmission.predictability import (  # noqa: E402
 
 # missions/large plans about 7 000 waypoints, each guess costs 128 candidate sets: it runs
 # this many seeds, and its observer guesses an evenly spread sample of this many to twice
-# as many waypoints per seed (chaosmission.predictability.Record).
+# as many waypoints per seed (chaosmission.planning.predictability.Record).
 LARGE_SEEDS = 3
 LARGE_SAMPLE = 300
 

@@ -2,7 +2,7 @@
 
 For every sortie of each field and firmware: plan it (``chaosmission plan``, seed 5),
 start a fresh simulator at the field's home, upload it through the CLI (parameter check
-with --set-params, read-back), fly it (chaosmission.flight) and measure from the vehicle's
+with --set-params, read-back), fly it (chaosmission.vehicle.flight) and measure from the vehicle's
 own reports: flown time from arming to disarming against the flight model's estimate, the
 track's closest approach to the fence and the no-fly zones against the margins, and its
 largest distance from the planned line (the excursion the tracking allowance covers).
@@ -37,17 +37,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from common import REPO, write_csv  # noqa: E402
 
-import chaosmission.flight_model as fm  # noqa: E402
-from chaosmission.cli import main as cli  # noqa: E402
-from chaosmission.fence import fence_items, rally_items  # noqa: E402
-from chaosmission.flight import FlightRecord, fly_sortie  # noqa: E402
-from chaosmission.items import MAV, MissionBundle  # noqa: E402
-from chaosmission.mission import MissionSettings, build_mission  # noqa: E402
-from chaosmission.preflight import bundle_time, mission_facts  # noqa: E402
-from chaosmission.projection import LocalFrame  # noqa: E402
-from chaosmission.qgc_plan import read_plan, write_plan  # noqa: E402
-from chaosmission.sortie_geojson import sortie_path  # noqa: E402
-from chaosmission.upload import LinkSettings, open_vehicle  # noqa: E402
+import chaosmission.planning.flight_model as fm  # noqa: E402
+from chaosmission.cli.main import main as cli  # noqa: E402
+from chaosmission.core.items import MAV, MissionBundle  # noqa: E402
+from chaosmission.field.fence import fence_items, rally_items  # noqa: E402
+from chaosmission.field.projection import LocalFrame  # noqa: E402
+from chaosmission.mission.build import MissionSettings, build_mission  # noqa: E402
+from chaosmission.mission.preflight import bundle_time, mission_facts  # noqa: E402
+from chaosmission.mission.qgc_plan import read_plan, write_plan  # noqa: E402
+from chaosmission.mission.sortie_geojson import sortie_path  # noqa: E402
+from chaosmission.vehicle.flight import FlightRecord, fly_sortie  # noqa: E402
+from chaosmission.vehicle.session import LinkSettings, open_vehicle  # noqa: E402
 from tests.sitl import HAVE_ARDUPILOT, HAVE_PX4, simulator  # noqa: E402
 
 OUT = REPO / "bench" / "out"

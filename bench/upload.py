@@ -4,7 +4,7 @@
                                           [--timeout-s S]
 
 For each size and loss fraction (each way), a fresh mock vehicle takes a full bundle (mission
-of that many items, an 8-vertex fence, 2 rally points) through chaosmission.upload with
+of that many items, an 8-vertex fence, 2 rally points) through chaosmission.vehicle.session with
 MAVSDK's default link timeout (or --timeout-s) and up to 5 attempts per transfer. The table
 shows how many runs succeeded, the median mission upload time and its items per second, and
 the median whole verified transfer (all three lists up and back), over the successful runs.
@@ -19,10 +19,10 @@ import time
 
 import shapely
 
-from chaosmission.errors import VehicleLinkError
-from chaosmission.fence import fence_items, rally_items
-from chaosmission.items import MissionBundle, MissionItem
-from chaosmission.upload import MAV, LinkSettings, UploadReport, upload_bundle_async
+from chaosmission.core.errors import VehicleLinkError
+from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.field.fence import fence_items, rally_items
+from chaosmission.vehicle.session import MAV, LinkSettings, UploadReport, upload_bundle_async
 from sitl_mock import FaultConfig, MockVehicle, VehicleConfig, free_udp_port
 
 HOME = (47.397742, 8.545594, 488.0)

@@ -1,7 +1,7 @@
 """chaosmission: chaotic coverage patrol missions for drones."""
 
-from chaosmission.errors import ChaosmissionError, FieldError, PlanningError, SafetyViolation
-from chaosmission.field import Field, load_field
+from chaosmission.core.errors import ChaosmissionError, FieldError, PlanningError, SafetyViolation
+from chaosmission.field.reader import Field, load_field
 
 __all__ = [
     "ChaosmissionError",

@@ -2,6 +2,6 @@
 
 import sys
 
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 
 sys.exit(main())

@@ -13,7 +13,7 @@ Typical use in a test::
     config = VehicleConfig(url=f"udpout:127.0.0.1:{port}", flavour="px4", time_factor=20)
     with MockVehicle(config) as vehicle:
         ...  # a ground station on udpin:127.0.0.1:<port> (mavsdk: udpin://...) talks to it
-        vehicle.items(MAV.MAV_MISSION_TYPE_MISSION)  # -> list[chaosmission.items.MissionItem]
+        vehicle.items(MAV.MAV_MISSION_TYPE_MISSION)  # -> list[chaosmission.core.items.MissionItem]
 
 The same vehicle runs from the command line as ``python -m sitl_mock`` or
 ``chaosmission sim``. :class:`sitl_mock.ground.GroundStation` is a plain pymavlink client.

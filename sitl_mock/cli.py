@@ -12,7 +12,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from chaosmission.errors import ChaosmissionError
+from chaosmission.core.errors import ChaosmissionError
 from sitl_mock.config import (
     DEFAULT_CAPACITY,
     DEFAULT_URL,

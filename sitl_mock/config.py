@@ -11,7 +11,7 @@ import enum
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from chaosmission.errors import ChaosmissionError
+from chaosmission.core.errors import ChaosmissionError
 
 DEFAULT_URL = "udpout:127.0.0.1:14540"
 

@@ -15,8 +15,8 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 
-from chaosmission.items import MissionItem
-from chaosmission.projection import LocalFrame
+from chaosmission.core.items import MissionItem
+from chaosmission.field.projection import LocalFrame
 from sitl_mock.link import MAV
 from sitl_mock.missions import FENCE_CIRCLE_COMMANDS, FENCE_POLYGON_COMMANDS
 

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from chaosmission.items import MissionItem
+from chaosmission.core.items import MissionItem
 from sitl_mock.link import MAV, Endpoint, open_endpoint
 from sitl_mock.missions import item_from_message, item_int_message
 

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from chaosmission.items import MissionItem
+from chaosmission.core.items import MissionItem
 from sitl_mock.config import Flavour
 from sitl_mock.link import MAV
 

@@ -3,7 +3,7 @@
 Ground stations read parameters before flying (mavsdk reads the takeoff altitude;
 ``chaosmission upload`` checks fences, speed limits, the acceptance radius and the
 flight-time model's parameters). The table holds the firmware's defaults for every
-parameter chaosmission reads (:data:`chaosmission.flight_model.FIRMWARE_PARAMETERS`, the
+parameter chaosmission reads (:data:`chaosmission.planning.flight_model.FIRMWARE_PARAMETERS`, the
 flight model's and the pre-flight check's), plus the three the mock's own flight uses, all
 as REAL32 values so that the PX4 byte-wise and ArduPilot C-cast encodings agree.
 ``VehicleConfig.params`` overrides defaults; PARAM_SET changes a value (and the flight's
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from chaosmission.flight_model import FIRMWARE_PARAMETERS
+from chaosmission.planning.flight_model import FIRMWARE_PARAMETERS
 from sitl_mock.config import Flavour, SimulatorError, VehicleConfig
 from sitl_mock.link import MAV
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from chaosmission.atomic import atomic_write_text
-from chaosmission.items import MissionItem, degrees_to_e7
+from chaosmission.core.atomic import atomic_write_text
+from chaosmission.core.items import MissionItem, degrees_to_e7
 from sitl_mock.config import Flavour, SimulatorError, VehicleConfig
 from sitl_mock.eventlog import Event, EventLog
 from sitl_mock.faults import FaultyLink

@@ -12,7 +12,7 @@ import pytest
 import shapely
 from hypothesis import strategies as st
 
-from chaosmission.projection import LocalField, LocalFrame
+from chaosmission.field.projection import LocalField, LocalFrame
 
 REPO = Path(__file__).resolve().parents[1]
 MISSIONS = REPO / "missions"
@@ -31,7 +31,7 @@ def paper_field() -> LocalField:
 
 def run_fresh(code: str) -> str:
     """Run ``code`` in a fresh interpreter at the repository's top; its stdout. Work is
-    only forked from a process with one thread (chaosmission.forked), and the test session
+    only forked from a process with one thread (chaosmission.core.forked), and the test session
     has others (the mock vehicles' servers)."""
     done = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                           text=True, timeout=120)

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from chaosmission.chaos import TWO_PI, AffineMap, iterate, orbit, standard_map
-from chaosmission.decomposition import Rect
+from chaosmission.planning.chaos import TWO_PI, AffineMap, iterate, orbit, standard_map
+from chaosmission.planning.decomposition import Rect
 
 
 def test_one_step_matches_the_equations():

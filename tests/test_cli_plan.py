@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 from tests.conftest import MISSIONS
 
 REPORT_KEYS = {"seed", "k", "n1", "loops", "subregions", "safety_zones", "waypoints", "nt",

@@ -7,7 +7,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.decomposition import (
+from chaosmission.core.errors import PlanningError
+from chaosmission.planning.decomposition import (
     candidate_partitions,
     chain_equal_runs,
     decompose,
@@ -15,8 +16,7 @@ from chaosmission.decomposition import (
     merge_rectangular_unions,
     row_runs,
 )
-from chaosmission.errors import PlanningError
-from chaosmission.grid import rasterize
+from chaosmission.planning.grid import rasterize
 from tests.conftest import random_fields
 
 
@@ -102,7 +102,7 @@ def test_small_subregions_are_reported(paper_field):
 @settings(max_examples=60, deadline=None)
 @given(masks)
 def test_largest_rectangle_is_the_largest(free):
-    from chaosmission.decomposition import largest_rectangle
+    from chaosmission.planning.decomposition import largest_rectangle
 
     i0, j0, i1, j1 = largest_rectangle(free)
     assert free[j0:j1, i0:i1].all()
@@ -124,7 +124,7 @@ def test_largest_rectangle_is_the_largest(free):
 def test_rectangle_search_after_removals_is_a_fresh_search(free, min_side, seed):
     """largest_first takes rectangle after rectangle from one search: what it keeps of the
     rows a removal left alone must give what a search of the mask as it is now gives."""
-    from chaosmission.decomposition import RectangleSearch, largest_rectangle
+    from chaosmission.planning.decomposition import RectangleSearch, largest_rectangle
 
     rng = np.random.default_rng(seed)
     search, mask = RectangleSearch(free, min_side), free.copy()

@@ -8,17 +8,17 @@ import json
 import pytest
 import shapely
 
-from chaosmission.cli import main
-from chaosmission.errors import SafetyViolation
-from chaosmission.exports import fit_field_for_vehicle
-from chaosmission.fence import fence_item_count
-from chaosmission.field import load_field
-from chaosmission.items import MAV
-from chaosmission.mission import mission_positions
-from chaosmission.pipeline import Plan
-from chaosmission.qgc_plan import read_plan
-from chaosmission.sortie_geojson import read_sortie_geojson
-from chaosmission.waypoints_file import read_waypoints
+from chaosmission.cli.main import main
+from chaosmission.core.errors import SafetyViolation
+from chaosmission.core.items import MAV
+from chaosmission.field.fence import fence_item_count
+from chaosmission.field.reader import load_field
+from chaosmission.mission.build import mission_positions
+from chaosmission.mission.exports import fit_field_for_vehicle
+from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.mission.sortie_geojson import read_sortie_geojson
+from chaosmission.mission.waypoints_file import read_waypoints
+from chaosmission.planning.pipeline import Plan
 from tests.conftest import MISSIONS
 
 FARM = str(MISSIONS / "farm.geojson")
@@ -116,7 +116,7 @@ def test_many_no_fly_zones_are_merged_to_fit_and_home_stays_free():
 def test_stopping_the_merges_early_keeps_the_best_fit(monkeypatch, limit):
     """The fit stops merging zones once merging alone loses more free area than the best
     fit so far: the fit kept must be the one trying every number of zones keeps."""
-    import chaosmission.exports as exports
+    import chaosmission.mission.exports as exports
 
     field = load_field(MISSIONS / "large.geojson")
     early = fit_field_for_vehicle(field, limit)

@@ -8,8 +8,9 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 from shapely.geometry import Point, Polygon
 
-from chaosmission.errors import FieldError
-from chaosmission.fence import (
+from chaosmission.core.errors import FieldError
+from chaosmission.core.items import MissionItem
+from chaosmission.field.fence import (
     FenceShape,
     fence_item_count,
     fence_items,
@@ -18,9 +19,8 @@ from chaosmission.fence import (
     rally_items,
     shape_items,
 )
-from chaosmission.field import Field
-from chaosmission.items import MissionItem
-from chaosmission.projection import frame_centred_on
+from chaosmission.field.projection import frame_centred_on
+from chaosmission.field.reader import Field
 
 MAV = mavutil.mavlink
 LAT0, LON0 = 47.0, 8.0

@@ -14,9 +14,9 @@ from pyproj import Geod
 from shapely.geometry import Point, Polygon
 from shapely.ops import unary_union
 
-from chaosmission.errors import ChaosmissionError, FieldError
-from chaosmission.field import Field, circle_polygon, load_field
-from chaosmission.projection import LocalFrame, frame_centred_on
+from chaosmission.core.errors import ChaosmissionError, FieldError
+from chaosmission.field.projection import LocalFrame, frame_centred_on
+from chaosmission.field.reader import Field, circle_polygon, load_field
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "samples"

@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chaosmission import flight_model as fm
-from chaosmission.flight_model import FlightModel, turn_angles
+from chaosmission.planning.flight_model import FlightModel, turn_angles
 
 FIRMWARES = ("px4", "ardupilot")
 

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from chaosmission.cli import main
-from chaosmission.commands.fly import coverage_basis, coverage_line
-from chaosmission.commands.upload import Sortie
-from chaosmission.flight import FlightRecord
-from chaosmission.qgc_plan import read_plan
-from chaosmission.sortie_geojson import sortie_path
+from chaosmission.cli.fly import coverage_basis, coverage_line
+from chaosmission.cli.main import main
+from chaosmission.cli.upload import Sortie
+from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.mission.sortie_geojson import sortie_path
+from chaosmission.vehicle.flight import FlightRecord
 from tests.conftest import MISSIONS
 
 pytest.importorskip("sitl_mock")

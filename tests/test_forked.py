@@ -16,15 +16,15 @@ import time
 
 import pytest
 
-from chaosmission.forked import Child, run_forked
+from chaosmission.core.forked import Child, run_forked
 from tests.conftest import REPO
 from tests.conftest import run_fresh as run_after
 
 SETUP = """
 import multiprocessing, os
-import chaosmission.pipeline as pipeline
-from chaosmission.errors import PlanningError
-from chaosmission.pipeline import PlanSettings, plan_field
+import chaosmission.planning.pipeline as pipeline
+from chaosmission.core.errors import PlanningError
+from chaosmission.planning.pipeline import PlanSettings, plan_field
 from tests.conftest import PAPER_FIELD
 settings = PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0)
 """
@@ -69,7 +69,7 @@ def test_what_the_child_raises_is_raised_in_the_command(raised, caught, expected
     bug naming what the child made, which the CLI reports as an internal error, as it
     would have had the score been computed in the command's own process."""
     out = run_fresh(f"""
-from chaosmission.sorties import SortieError
+from chaosmission.mission.sorties import SortieError
 def broken(*args, **kwargs):
     raise {raised}
 pipeline.pooled_score = broken
@@ -110,7 +110,7 @@ except PlanningError as exc:
 def test_a_child_that_does_not_answer_in_time_is_an_error():
     out = run_fresh("""
 import time
-from chaosmission.forked import run_forked
+from chaosmission.core.forked import run_forked
 child = run_forked(lambda: time.sleep(60), "chaosmission-test", "test.txt")
 start = time.perf_counter()
 try:
@@ -138,7 +138,7 @@ def test_a_plan_command_whose_score_fails_writes_nothing(tmp_path):
     leaves no folder, and no staging folder beside it; a bug is reported as one."""
     out = run_fresh(f"""
 import contextlib, io
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 pipeline.pooled_score = lambda *args, **kwargs: 1 / 0
 stderr = io.StringIO()
 with contextlib.redirect_stderr(stderr):
@@ -154,7 +154,7 @@ print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
 def test_the_partitions_made_in_two_processes_are_the_partitions_made_in_one():
     out = run_fresh("""
 import numpy as np
-import chaosmission.decomposition as decomposition
+import chaosmission.planning.decomposition as decomposition
 from chaosmission import forked
 rng = np.random.default_rng(5)
 free = np.ones((1000, 1000), dtype=bool)  # PARALLEL_CELLS
@@ -177,12 +177,12 @@ def test_a_plan_command_stopped_by_a_signal_leaves_nothing_behind(tmp_path, name
     driver = tmp_path / "driver.py"
     driver.write_text(f"""
 import os, sys, time
-import chaosmission.pipeline as pipeline
+import chaosmission.planning.pipeline as pipeline
 def slow(*args, **kwargs):
     open({str(tmp_path / "child.pid")!r}, "w").write(str(os.getpid()))
     time.sleep(60)
 pipeline.pooled_score = slow
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3",
                "--out", {str(tmp_path / "out")!r}]))
 """)
@@ -204,7 +204,7 @@ sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3",
 
 def test_a_value_that_cannot_be_sent_back_is_a_bug_not_a_dead_child():
     out = run_fresh("""
-from chaosmission.forked import run_forked
+from chaosmission.core.forked import run_forked
 child = run_forked(lambda: (lambda: 1), "chaosmission-test", "test.txt")
 try:
     child.answer(PlanningError, "cannot test")

@@ -3,7 +3,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chaosmission.graph import Graph, components
+from chaosmission.planning.graph import Graph, components
 
 # scipy.sparse.csgraph did these searches before; the plans must not change with the
 # replacement, so it stays the reference here (a test dependency only).

@@ -8,15 +8,15 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.errors import PlanningError
-from chaosmission.grid import (
+from chaosmission.core.errors import PlanningError
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.grid import (
     auto_grid_angle,
     free_region,
     label_pieces,
     piece_windows,
     rasterize,
 )
-from chaosmission.projection import LocalField
 from tests.conftest import PAPER_FRAME, random_fields, rotated_rectangle
 
 
@@ -95,9 +95,9 @@ def test_negative_margin_and_empty_field_are_errors():
 
 
 def test_a_pocket_the_margins_cut_off_is_left_out_and_said_so_but_a_split_field_is_refused():
-    from chaosmission.errors import PlanningError
-    from chaosmission.grid import reachable
-    from chaosmission.pipeline import PlanSettings, plan_field
+    from chaosmission.core.errors import PlanningError
+    from chaosmission.planning.grid import reachable
+    from chaosmission.planning.pipeline import PlanSettings, plan_field
 
     # A zone 2 m from the fence's corner: with a 5 m margin each, the corner pocket beyond it
     # cannot be reached without passing within 5 m of the zone.

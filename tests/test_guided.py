@@ -12,12 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from chaosmission.chaos import iterate
-from chaosmission.coverage import COMPLETION, COVERAGE, ENTRY, PERIMETER
-from chaosmission.decomposition import Rect, decompose
-from chaosmission.errors import PlanningError
-from chaosmission.grid import rasterize
-from chaosmission.guided import (
+from chaosmission.core.errors import PlanningError
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.chaos import iterate
+from chaosmission.planning.coverage import COMPLETION, COVERAGE, ENTRY, PERIMETER
+from chaosmission.planning.decomposition import Rect, decompose
+from chaosmission.planning.grid import rasterize
+from chaosmission.planning.guided import (
     COMPLETION_DRAWS,
     LAP_MIN_SWATHS,
     CoverageRaster,
@@ -29,10 +30,9 @@ from chaosmission.guided import (
     key_from_seed,
     pick,
 )
-from chaosmission.metrics import covered_cells, length_for_coverage, path_length
-from chaosmission.pipeline import STEALTH, PlanSettings, plan_field
-from chaosmission.projection import LocalField
-from chaosmission.routing import INSET_M
+from chaosmission.planning.metrics import covered_cells, length_for_coverage, path_length
+from chaosmission.planning.pipeline import STEALTH, PlanSettings, plan_field
+from chaosmission.planning.routing import INSET_M
 from tests.conftest import PAPER_FIELD, PAPER_FRAME
 
 SQUARE = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), None)
@@ -362,7 +362,7 @@ def test_the_completion_offers_the_gaps_nearest_to_the_drone(monkeypatch):
     the other sub-regions with gaps nearest to the current point: not the next ones of an
     order fixed when the phase starts, which lie far away once legs have filled gaps out
     of turn (missions/large reached 99 % at 3.9 A/w instead of 3.1)."""
-    import chaosmission.coverage as coverage
+    import chaosmission.planning.coverage as coverage
 
     offers = []
     original = coverage._enter
@@ -393,7 +393,7 @@ def test_the_completion_offers_the_gaps_nearest_to_the_drone(monkeypatch):
 def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
     """The running per-row counts (tiled) give every leg's new cells exactly, after any
     sequence of flown legs, also across tile edges and a partial last tile."""
-    from chaosmission.swath import capsule_cells
+    from chaosmission.planning.swath import capsule_cells
 
     rng = np.random.default_rng(seed)
     field = LocalField(PAPER_FRAME, shapely.box(0, 0, width, 60), (), None)

@@ -8,11 +8,11 @@ import shapely
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.coverage import COVERAGE, CoveragePath
-from chaosmission.flight_model import FlightModel
-from chaosmission.grid import rasterize
-from chaosmission.metrics import covered_cells, measure, sample_polyline
-from chaosmission.projection import LocalField
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.coverage import COVERAGE, CoveragePath
+from chaosmission.planning.flight_model import FlightModel
+from chaosmission.planning.grid import rasterize
+from chaosmission.planning.metrics import covered_cells, measure, sample_polyline
 from tests.conftest import PAPER_FRAME
 
 FIELD = LocalField(PAPER_FRAME, shapely.box(0, 0, 60, 40), (shapely.box(20, 10, 30, 30),), None)
@@ -80,7 +80,7 @@ def test_samples_include_every_vertex_and_respect_spacing():
 
 
 def test_revisit_intervals_gaps_and_coverage_curve():
-    from chaosmission.metrics import cumulative_time, surveillance
+    from chaosmission.planning.metrics import cumulative_time, surveillance
 
     field = LocalField(PAPER_FRAME, shapely.box(0, 0, 20, 20), (), None)
     grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
@@ -104,7 +104,7 @@ def test_revisit_intervals_gaps_and_coverage_curve():
 def test_revisit_sums_are_np_add_at_to_the_last_bit(entries):
     """The revisit stream's per-cell sums and counts, taken without np.add.at, are
     np.add.at's (same order of additions: the report's figures do not move)."""
-    from chaosmission.metrics import _accumulate
+    from chaosmission.planning.metrics import _accumulate
 
     entries.sort(key=lambda e: e[0])  # cells ascending, a cell's values in their order
     cells = np.array([c for c, _ in entries], dtype=np.int64)
@@ -127,8 +127,8 @@ def test_revisit_intervals_are_those_of_free_cells_counted_one_by_one(points):
     """The revisit figures against a count cell by cell: a pass over a cell is a run of
     consecutive legs whose swath covers its centre, an interval the modelled time between
     two passes' first legs; only free cells count, though swaths cross the no-fly zone."""
-    from chaosmission.metrics import cumulative_time, surveillance
-    from chaosmission.swath import capsule_cells
+    from chaosmission.planning.metrics import cumulative_time, surveillance
+    from chaosmission.planning.swath import capsule_cells
 
     grid = rasterize(FIELD, 1.0, 0.0, 0.0, 0.0)
     uv = np.array(points, float)

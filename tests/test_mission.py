@@ -4,9 +4,9 @@ from dataclasses import replace
 import pytest
 from pymavlink import mavutil
 
-from chaosmission.errors import PlanningError
-from chaosmission.items import degrees_to_e7
-from chaosmission.mission import (
+from chaosmission.core.errors import PlanningError
+from chaosmission.core.items import degrees_to_e7
+from chaosmission.mission.build import (
     MissionSettings,
     build_mission,
     count_items,

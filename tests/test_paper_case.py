@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import shapely
 
-from chaosmission.chaos import TWO_PI, AffineMap
-from chaosmission.coverage import COVERAGE, TRANSITION, connected_path
-from chaosmission.outputs import safety_zones
-from chaosmission.pipeline import PlanSettings, plan_field
+from chaosmission.mission.outputs import safety_zones
+from chaosmission.planning.chaos import TWO_PI, AffineMap
+from chaosmission.planning.coverage import COVERAGE, TRANSITION, connected_path
+from chaosmission.planning.pipeline import PlanSettings, plan_field
 
 PAPER = dict(method="paper", fence_margin_m=0.0, nofly_margin_m=0.0, resolution_m=1.0,
              grid_angle=0.0)
@@ -109,7 +109,7 @@ def test_transitions_are_counted_as_nt(paper_field):
 
 
 def test_the_paper_case_file_gives_the_same_decomposition():
-    pytest.importorskip("chaosmission.field")
+    pytest.importorskip("chaosmission.field.reader")
     path = Path(__file__).resolve().parents[1] / "missions" / "paper_case.geojson"
     p = plan_field(str(path), PlanSettings(method="paper", n1=420, seed=3, fence_margin_m=0.0,
                                            nofly_margin_m=0.0, resolution_m=1.0))

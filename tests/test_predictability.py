@@ -9,13 +9,18 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chaosmission.cli import main
-from chaosmission.commands.show import predictability_text
-from chaosmission.decomposition import Rect, decompose
-from chaosmission.grid import rasterize
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.predictability import REPORT_SAMPLE, Record, pooled_score, weighted_median
-from chaosmission.projection import LocalField
+from chaosmission.cli.main import main
+from chaosmission.cli.show import predictability_text
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.decomposition import Rect, decompose
+from chaosmission.planning.grid import rasterize
+from chaosmission.planning.pipeline import PlanSettings, plan_field
+from chaosmission.planning.predictability import (
+    REPORT_SAMPLE,
+    Record,
+    pooled_score,
+    weighted_median,
+)
 from tests.conftest import PAPER_FRAME
 
 SQUARE = LocalField(PAPER_FRAME, shapely.box(0, 0, 100, 100), (), None)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from chaosmission.flight_model import FIRMWARE_PARAMETERS
-from chaosmission.preflight import SortieNeeds, check, checked_parameters, requirements
+from chaosmission.mission.preflight import SortieNeeds, check, checked_parameters, requirements
+from chaosmission.planning.flight_model import FIRMWARE_PARAMETERS
 
 
 def needs(firmware: str = "px4", **changes: object) -> SortieNeeds:

@@ -9,9 +9,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.preview import leg_kinds, render_preview, visit_grid, write_preview
-from chaosmission.sorties import plan_sorties
+from chaosmission.mission.preview import leg_kinds, render_preview, visit_grid, write_preview
+from chaosmission.mission.sorties import plan_sorties
+from chaosmission.planning.pipeline import PlanSettings, plan_field
 from tests.conftest import MISSIONS, PAPER_FIELD
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -8,16 +8,16 @@ from __future__ import annotations
 
 import threading
 
-from chaosmission.preview_worker import PreviewWorker
+from chaosmission.mission.preview_worker import PreviewWorker
 from tests.conftest import run_fresh as run_after
 
 PLAN = """
 from dataclasses import replace
-from chaosmission.outputs import OutputError
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.preview import preview_png
-from chaosmission.preview_worker import PreviewWorker
-from chaosmission.sorties import plan_sorties
+from chaosmission.mission.outputs import OutputError
+from chaosmission.planning.pipeline import PlanSettings, plan_field
+from chaosmission.mission.preview import preview_png
+from chaosmission.mission.preview_worker import PreviewWorker
+from chaosmission.mission.sorties import plan_sorties
 from tests.conftest import PAPER_FIELD
 plan = plan_field(PAPER_FIELD, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0))
 patrol = plan_sorties(plan)
@@ -84,7 +84,7 @@ def test_a_failed_plan_stops_its_worker(tmp_path):
     behind) and writes nothing."""
     out = run_fresh(f"""
 import multiprocessing
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 worker.close()
 code = main(["plan", str(PAPER_FIELD), "--out", {str(tmp_path / "out")!r},
              "--fence-margin-m", "60"])  # the margins leave no free space
@@ -96,7 +96,7 @@ print(code, len(multiprocessing.active_children()))
 def test_a_plan_command_renders_its_preview_in_the_worker(tmp_path):
     out = run_fresh(f"""
 import json
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 worker.close()
 main(["plan", "missions/farm.geojson", "--seed", "3", "--out", {str(tmp_path / "out")!r}])
 print(sorted(json.load(open({str(tmp_path / "out" / "report.json")!r}))["timings_s"]))

@@ -7,7 +7,7 @@ import pytest
 import shapely
 from pyproj import Geod
 
-from chaosmission.projection import LocalFrame, frame_centred_on
+from chaosmission.field.projection import LocalFrame, frame_centred_on
 
 GEOD = Geod(ellps="WGS84")
 

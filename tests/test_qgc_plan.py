@@ -22,12 +22,12 @@ import pytest
 from pymavlink import mavutil
 from shapely.geometry import Point, Polygon
 
-from chaosmission.errors import ChaosmissionError, FieldError, PlanningError
-from chaosmission.fence import fence_items, fence_polygons, rally_items
-from chaosmission.items import MissionBundle, MissionItem
-from chaosmission.mission import MissionSettings, build_mission, same_items
-from chaosmission.projection import LocalFrame
-from chaosmission.qgc_plan import read_plan, write_plan
+from chaosmission.core.errors import ChaosmissionError, FieldError, PlanningError
+from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.field.fence import fence_items, fence_polygons, rally_items
+from chaosmission.field.projection import LocalFrame
+from chaosmission.mission.build import MissionSettings, build_mission, same_items
+from chaosmission.mission.qgc_plan import read_plan, write_plan
 
 MAV = mavutil.mavlink
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "samples"

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.errors import PlanningError, SafetyViolation
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.routing import Router, route
-from chaosmission.safety import check_path
+from chaosmission.core.errors import PlanningError, SafetyViolation
+from chaosmission.planning.pipeline import PlanSettings, plan_field
+from chaosmission.planning.routing import Router, route
+from chaosmission.planning.safety import check_path
 from tests.conftest import PAPER_FIELD, random_fields
 
 

@@ -8,11 +8,11 @@ import shapely
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.coverage import COVERAGE
-from chaosmission.errors import PlanningError, SafetyViolation
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.projection import LocalField
-from chaosmission.safety import check_path
+from chaosmission.core.errors import PlanningError, SafetyViolation
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.coverage import COVERAGE
+from chaosmission.planning.pipeline import PlanSettings, plan_field
+from chaosmission.planning.safety import check_path
 from tests.conftest import PAPER_FIELD, PAPER_FRAME, random_fields
 
 
@@ -87,8 +87,8 @@ def test_bundle_gate_refuses_the_px4_sample_whose_rtl_crosses_an_exclusion():
     plan = SAMPLES / "px4_multicopter_mission_geofence_avoid.plan"
     if not plan.exists():
         pytest.skip("shared/samples is not beside the repository")
-    from chaosmission.qgc_plan import read_plan
-    from chaosmission.safety import check_bundle
+    from chaosmission.mission.qgc_plan import read_plan
+    from chaosmission.planning.safety import check_bundle
 
     with pytest.raises(SafetyViolation, match=r"item \d+ -> item \d+ RTL\) enters no-fly zone"):
         check_bundle(read_plan(plan))
@@ -97,9 +97,9 @@ def test_bundle_gate_refuses_the_px4_sample_whose_rtl_crosses_an_exclusion():
 def test_bundle_gate_passes_a_planned_sortie_and_refuses_a_missing_fence(tmp_path):
     import dataclasses
 
-    from chaosmission.cli import main
-    from chaosmission.qgc_plan import read_plan
-    from chaosmission.safety import check_bundle
+    from chaosmission.cli.main import main
+    from chaosmission.mission.qgc_plan import read_plan
+    from chaosmission.planning.safety import check_bundle
     from tests.conftest import MISSIONS
 
     assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
@@ -122,8 +122,8 @@ def test_points_are_checked_too_not_only_leg_lengths():
 
 
 def _farm_bundle(tmp_path):
-    from chaosmission.cli import main
-    from chaosmission.qgc_plan import read_plan
+    from chaosmission.cli.main import main
+    from chaosmission.mission.qgc_plan import read_plan
     from tests.conftest import MISSIONS
 
     assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
@@ -134,8 +134,8 @@ def _farm_bundle(tmp_path):
 def test_bundle_gate_refuses_jumps_and_rally_points_outside_the_fence(tmp_path):
     import dataclasses
 
-    from chaosmission.items import MAV
-    from chaosmission.safety import check_bundle
+    from chaosmission.core.items import MAV
+    from chaosmission.planning.safety import check_bundle
 
     bundle = _farm_bundle(tmp_path)
     jump = dataclasses.replace(bundle.mission[3], command=MAV.MAV_CMD_DO_JUMP, x=0, y=0)
@@ -152,9 +152,9 @@ def test_fence_fitting_is_checked_against_the_original_shapes(tmp_path):
     gated against the user's zones too, with the full margin."""
     import json
 
-    from chaosmission.cli import main
-    from chaosmission.field import load_field
-    from chaosmission.projection import frame_centred_on
+    from chaosmission.cli.main import main
+    from chaosmission.field.projection import frame_centred_on
+    from chaosmission.field.reader import load_field
     from tests.conftest import MISSIONS
 
     out = tmp_path / "fit14"

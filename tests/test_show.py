@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 from tests.conftest import MISSIONS, SAMPLES
 
 

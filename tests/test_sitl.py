@@ -15,11 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from chaosmission.cli import main
-from chaosmission.flight import FlightRecord, fly_sortie
-from chaosmission.preflight import bundle_time, mission_facts
-from chaosmission.qgc_plan import read_plan
-from chaosmission.upload import LinkSettings, open_vehicle
+from chaosmission.cli.main import main
+from chaosmission.mission.preflight import bundle_time, mission_facts
+from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.vehicle.flight import FlightRecord, fly_sortie
+from chaosmission.vehicle.session import LinkSettings, open_vehicle
 from tests.conftest import MISSIONS
 from tests.sitl import needs_ardupilot, needs_px4, simulator
 

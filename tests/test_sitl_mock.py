@@ -13,8 +13,8 @@ from dataclasses import replace
 
 import pytest
 
-from chaosmission.cli import main as chaosmission_main
-from chaosmission.items import MissionItem, degrees_to_e7
+from chaosmission.cli.main import main as chaosmission_main
+from chaosmission.core.items import MissionItem, degrees_to_e7
 from sitl_mock import (
     MAV,
     FaultConfig,

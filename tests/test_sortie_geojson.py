@@ -2,10 +2,10 @@ import json
 
 import pytest
 
-from chaosmission.errors import FieldError
-from chaosmission.items import MissionBundle, degrees_to_e7
-from chaosmission.mission import MissionSettings, build_mission
-from chaosmission.sortie_geojson import read_sortie_geojson, write_sortie_geojson
+from chaosmission.core.errors import FieldError
+from chaosmission.core.items import MissionBundle, degrees_to_e7
+from chaosmission.mission.build import MissionSettings, build_mission
+from chaosmission.mission.sortie_geojson import read_sortie_geojson, write_sortie_geojson
 
 HOME = (47.3977507, 8.5456075, 488.9)
 WAYPOINTS = [(47.3977711, 8.5466122), (47.3982738, 8.5466053), (47.3982784, 8.5456082)]

@@ -8,14 +8,14 @@ import shapely
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from chaosmission.errors import PlanningError
-from chaosmission.flight_model import FlightModel
-from chaosmission.metrics import covered_cells
-from chaosmission.mission import MissionSettings
-from chaosmission.pipeline import PlanSettings, plan_field
-from chaosmission.projection import LocalField
-from chaosmission.safety import check_path
-from chaosmission.sorties import SortieError, SortieLimits, plan_sorties
+from chaosmission.core.errors import PlanningError
+from chaosmission.field.projection import LocalField
+from chaosmission.mission.build import MissionSettings
+from chaosmission.mission.sorties import SortieError, SortieLimits, plan_sorties
+from chaosmission.planning.flight_model import FlightModel
+from chaosmission.planning.metrics import covered_cells
+from chaosmission.planning.pipeline import PlanSettings, plan_field
+from chaosmission.planning.safety import check_path
 from tests.conftest import PAPER_FRAME, random_fields
 
 

@@ -11,9 +11,9 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chaosmission.grid import rasterize
-from chaosmission.projection import LocalField, LocalFrame
-from chaosmission.swath import capsule_cells
+from chaosmission.field.projection import LocalField, LocalFrame
+from chaosmission.planning.grid import rasterize
+from chaosmission.planning.swath import capsule_cells
 
 GRID = rasterize(LocalField(LocalFrame(8.55, 47.40), shapely.box(0, 0, 40, 30), (), None),
                  1.0, 0.0, 0.0, 0.0)

@@ -8,10 +8,15 @@ import shapely
 from hypothesis import given
 from hypothesis import strategies as st
 
-from chaosmission.decomposition import decompose
-from chaosmission.grid import rasterize
-from chaosmission.projection import LocalField
-from chaosmission.transitions import cut_to_portal, paper_step, plan_transition, transition_steps
+from chaosmission.field.projection import LocalField
+from chaosmission.planning.decomposition import decompose
+from chaosmission.planning.grid import rasterize
+from chaosmission.planning.transitions import (
+    cut_to_portal,
+    paper_step,
+    plan_transition,
+    transition_steps,
+)
 from tests.conftest import PAPER_FRAME
 
 # Two wide rectangles, one above the other, sharing only u in [40, 60] of their common edge:

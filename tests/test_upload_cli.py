@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from chaosmission import errors
-from chaosmission.cli import main
+from chaosmission.cli.main import main
 from tests.conftest import MISSIONS
 
 pytest.importorskip("sitl_mock")

@@ -1,4 +1,4 @@
-"""Read-back comparison and error plumbing of chaosmission.upload (no vehicle needed)."""
+"""Read-back comparison and error plumbing of chaosmission.vehicle.session (no vehicle needed)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
 from pymavlink import mavutil
 
 from chaosmission import errors
-from chaosmission.errors import ChaosmissionError, ReadbackMismatch
-from chaosmission.items import MissionBundle, MissionItem
-from chaosmission.mavsdk_timeout import set_link_timeout
-from chaosmission.upload import (
+from chaosmission.core.errors import ChaosmissionError, ReadbackMismatch
+from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.vehicle.mavsdk_timeout import set_link_timeout
+from chaosmission.vehicle.session import (
     Stage,
     bundle_stages,
     compare_readback,

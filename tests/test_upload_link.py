@@ -16,17 +16,17 @@ import numpy as np
 import pytest
 import shapely
 
-from chaosmission.errors import (
+from chaosmission.core.errors import (
     LinkLost,
     LinkTimeout,
     MissionRejected,
     VehicleLinkError,
     VehicleMismatch,
 )
-from chaosmission.fence import fence_items, rally_items
-from chaosmission.items import MissionBundle, MissionItem
-from chaosmission.mission import ardupilot_home_item
-from chaosmission.upload import (
+from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.field.fence import fence_items, rally_items
+from chaosmission.mission.build import ardupilot_home_item
+from chaosmission.vehicle.session import (
     HEARTBEAT_LOST_AFTER_S,
     MAVSDK_RETRIES,
     Hooks,

@@ -4,10 +4,10 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
-from chaosmission.errors import FieldError
-from chaosmission.items import MissionBundle, MissionItem, degrees_to_e7
-from chaosmission.mission import MissionSettings, build_mission, same_items
-from chaosmission.waypoints_file import read_waypoints, write_waypoints
+from chaosmission.core.errors import FieldError
+from chaosmission.core.items import MissionBundle, MissionItem, degrees_to_e7
+from chaosmission.mission.build import MissionSettings, build_mission, same_items
+from chaosmission.mission.waypoints_file import read_waypoints, write_waypoints
 
 MAV = mavutil.mavlink
 SAMPLES = Path(__file__).resolve().parents[2] / "shared" / "samples"

@@ -1,0 +1,255 @@
+"""``chaosmission fly --sim``: the demo. Upload a sortie to the mock vehicle, fly it, measure it.
+
+The figures printed at the end come from what the vehicle itself reported
+(GLOBAL_POSITION_INT and its heartbeats, :mod:`chaosmission.vehicle.flight`), not from the plan, so
+they show what a patrol really achieves once a vehicle flies it: the flown time from arming
+to disarming against the flight model's estimate, the track's closest approach to the fence
+and the no-fly zones against the margins, and the coverage flown against the planned one.
+The flown track is also checked against the sortie's own geofence. Arming a real aircraft
+from a demo command would be reckless, so ``fly`` only runs against the simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import sys
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from chaosmission.cli.plan import add_plan_options
+from chaosmission.cli.upload import (
+    Capacity,
+    Sortie,
+    add_link_options,
+    check_safe,
+    plan_report,
+    preflight,
+    resolve_sortie,
+    sayer,
+    summary_line,
+    upload_with_bar,
+    vehicle_link,
+)
+from chaosmission.core.errors import FlightFailed, PlanningError, SafetyViolation
+from chaosmission.core.items import MissionBundle
+from chaosmission.field.projection import LocalFrame, project_field
+from chaosmission.mission.exports import add_mission_options
+from chaosmission.mission.preflight import bundle_time, mission_facts
+from chaosmission.planning.grid import Grid, rasterize, reachable
+from chaosmission.planning.metrics import flown_coverage
+from chaosmission.planning.pipeline import Plan
+from chaosmission.planning.safety import bundle_fence_shapes
+from chaosmission.vehicle.link import LinkSettings
+
+if TYPE_CHECKING:  # mavsdk is loaded only when a flight starts
+    from chaosmission.vehicle.flight import FlightRecord
+    from chaosmission.vehicle.session import UploadReport
+
+DEFAULT_TIME_FACTOR = 20.0
+#: Fixed allowance for link set-up and a slow landing in the flight bound (simulated s).
+FLIGHT_ALLOWANCE_S = 120.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``fly`` sub-command."""
+    parser = sub.add_parser(
+        "fly",
+        help="demo: upload a sortie to the mock vehicle, fly it and measure the coverage",
+        description="Upload and verify a sortie on the built-in mock vehicle, arm it, fly "
+        "the mission and compare the coverage actually flown with the planned coverage.",
+    )
+    add_link_options(parser)
+    parser.add_argument(
+        "--sim", action="store_true", required=True,
+        help="fly the built-in mock vehicle (required: fly never arms a real aircraft)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--time-factor", type=float, default=DEFAULT_TIME_FACTOR, metavar="F",
+        help=f"run the mock clock F times faster than real time (default {DEFAULT_TIME_FACTOR:g})",
+    )  # fmt: skip
+    add_plan_options(parser)
+    add_mission_options(parser)
+    parser.set_defaults(run=run, connection=None)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Resolve, gate, upload, fly; print the verified upload and the coverage flown."""
+    if not args.time_factor > 0:
+        raise FlightFailed(f"--time-factor must be positive, not {args.time_factor}")
+    say = sayer(args.quiet)
+    sortie = resolve_sortie(args, say)
+    check_safe(sortie)
+    bar = not args.quiet and sys.stderr.isatty()
+    with vehicle_link(args, sortie.bundle, say, time_factor=args.time_factor) as (settings, cap):
+        report, track = asyncio.run(_upload_and_fly(sortie, settings, cap, args, bar))
+    print(summary_line(sortie, report))
+    breach = track.outside_fence(sortie.bundle)
+    if breach is not None:
+        raise SafetyViolation(
+            f"{sortie.path}: the flown track left the geofence at lat {breach[0]:.7f}, "
+            f"lon {breach[1]:.7f}"
+        )
+    print(flight_line(sortie, track))
+    print(coverage_line(sortie, track))
+    return 0
+
+
+def flight_line(sortie: Sortie, track: FlightRecord) -> str:
+    """The flown time against the estimate, and the closest approaches against the margins."""
+    estimate = bundle_time(mission_facts(sortie.bundle)).total_s
+    fence, nofly = track.clearances_m(sortie.bundle)
+    margins = _margins(sortie)
+    parts = [f"flew {track.flown_s / 60:.1f} min from arming to disarming (estimate "
+             f"{estimate / 60:.1f} min, flown/estimate {track.flown_s / estimate:.2f})",
+             f"closest to the fence {fence:.1f} m" + margins[0]]
+    if math.isfinite(nofly):
+        parts.append(f"to a no-fly zone {nofly:.1f} m" + margins[1])
+    return "; ".join(parts)
+
+
+def _margins(sortie: Sortie) -> tuple[str, str]:
+    """" (margin 5 m)" texts from the plan folder's report, or nothing."""
+    report = plan_report(sortie) or {}
+    try:
+        return (f" (margin {float(report['fence_margin_m']):g} m)",
+                f" (margin {float(report['nofly_margin_m']):g} m)")
+    except (ValueError, KeyError, TypeError):
+        return "", ""
+
+
+async def _upload_and_fly(
+    sortie: Sortie,
+    settings: LinkSettings,
+    capacity: Capacity,
+    args: argparse.Namespace,
+    bar: bool,
+) -> tuple[UploadReport, FlightRecord]:
+    from chaosmission.vehicle.flight import fly_sortie
+    from chaosmission.vehicle.session import open_vehicle
+
+    async with open_vehicle(settings) as vehicle:
+        await preflight(vehicle, sortie, args)
+        report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)
+        sayer(args.quiet)("arming and starting the mission")
+        limit_s = flight_limit_s(sortie.bundle, args.time_factor)
+        track = await fly_sortie(vehicle, sortie.bundle.firmware, limit_s, bar)
+    return report, track
+
+
+def flight_limit_s(bundle: MissionBundle, time_factor: float) -> float:
+    """Bound the flight's wall-clock time generously: twice the flight model's estimate."""
+    estimate = bundle_time(mission_facts(bundle)).total_s
+    return (FLIGHT_ALLOWANCE_S + 2.0 * estimate) / time_factor + 10.0
+
+
+@dataclass(frozen=True)
+class CoverageBasis:
+    """What the coverage flown is measured on: the plan's free cells and local frame, its
+    swath, the coverage the sortie was planned to add (and which sortie of how many it
+    is), and how the cells were obtained."""
+
+    grid: Grid
+    frame: LocalFrame
+    swath_m: float
+    planned: float
+    of_sortie: str = ""
+    source: str = ""
+
+
+def coverage_line(sortie: Sortie, track: FlightRecord) -> str:
+    """Compare the coverage flown with the planned one, when the plan is known."""
+    basis = coverage_basis(sortie)
+    if isinstance(basis, str):
+        return f"flew {len(track.lat)} reported positions; {basis}"
+    flown = flown_coverage(basis.grid, basis.frame, basis.swath_m, track.lon, track.lat)
+    return (
+        f"coverage flown {flown:.1%} (from {len(track.lat)} reported positions) vs planned "
+        f"{basis.planned:.1%}{basis.of_sortie} at swath {basis.swath_m:g} m{basis.source}"
+    )
+
+
+def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
+    """The plan's cells when this run planned the field; for a plan folder, the cells
+    rebuilt from the sortie's own fence with report.json's frame, grid and margins (the
+    fence is what the plan was made for, after any fit to the vehicle's storage); else
+    why the coverage cannot be measured. The flight has happened by then, so a report.json
+    that cannot be used is named in the line, never raised."""
+    report_path = sortie.path.parent / "report.json"
+    if not report_path.is_file():
+        if sortie.plan is not None:
+            return _plan_basis(sortie.plan, sortie.plan.metrics.coverage_fraction)
+        return ("the planned coverage is known only for a plan folder (with its report.json) "
+                "or a field file")
+    try:
+        report = json.loads(report_path.read_text())
+    except (OSError, ValueError):
+        return f"{report_path} cannot be read, so the planned coverage is not known"
+    try:
+        if not isinstance(report, dict):
+            raise ValueError("it is not a JSON object")
+        return _basis(sortie, report)
+    except (KeyError, TypeError, ValueError, PlanningError) as exc:
+        reason = f"no {exc.args[0]!r}" if isinstance(exc, KeyError) else str(exc)
+        return (f"{report_path} does not describe the plan ({reason}), so the planned "
+                "coverage is not known")
+
+
+def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
+    """The plan's cells (this run's, or rebuilt for a plan folder) and what report.json
+    says the sortie adds."""
+    planned, of_sortie = planned_coverage(sortie, report)
+    if sortie.plan is not None:
+        return _plan_basis(sortie.plan, planned, of_sortie)
+    frame = report["frame"]
+    lon0, lat0 = _number(frame["lon0"]), _number(frame["lat0"])
+    if not (-180.0 <= lon0 <= 180.0 and -90.0 <= lat0 <= 90.0):
+        raise ValueError(f"frame centre ({lon0}, {lat0}) is not a lon/lat position")
+    # The gate has checked this fence before the flight, so its shapes are cached.
+    local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
+                          LocalFrame(lon0, lat0))
+    allowance = _number(report.get("tracking_allowance_m", 0.0))
+    grid = reachable(rasterize(local, _number(report["resolution_m"], positive=True),
+                               _number(report["fence_margin_m"]) + allowance,
+                               _number(report["nofly_margin_m"]) + allowance,
+                               _number(report["grid_angle_deg"]))).grid
+    lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
+    source = "" if lost == 0 else (
+        f" (measured on cells rebuilt from the sortie's fence, which hold {abs(lost):.0f} m2 "
+        f"{'less' if lost > 0 else 'more'} free area than the plan's)")
+    return CoverageBasis(grid, local.frame, _number(report["swath_m"], positive=True),
+                         planned, of_sortie, source)
+
+
+def _plan_basis(plan: Plan, planned: float, of_sortie: str = "") -> CoverageBasis:
+    """The cells of a plan this run made itself."""
+    return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
+                         of_sortie)
+
+
+def _number(value: object, positive: bool = False) -> float:
+    """A finite float from report.json (positive if asked), else ValueError."""
+    number = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(number) or (positive and number <= 0):
+        raise ValueError(f"{value!r} is not a {'positive ' if positive else ''}finite number")
+    return number
+
+
+def planned_coverage(sortie: Sortie, report: dict) -> tuple[float, str]:
+    """The coverage the sortie was planned to add, and which sortie of how many it is.
+
+    With several sorties, report.json says what each one adds (found by file name, so a
+    sortie file given on its own counts too); the flown figure of a later sortie can
+    exceed it, as it also counts ground covered before. With one, it is the plan's.
+    """
+    sorties = report.get("sorties") or []
+    if len(sorties) <= 1:
+        return _number(report["coverage_fraction"]), ""
+    for number, entry in enumerate(sorties, start=1):
+        if not isinstance(entry, dict):
+            raise ValueError(f"its sortie {number} is not a JSON object")
+        if entry.get("file") == sortie.path.stem:
+            return _number(entry["coverage_added"]), f" for sortie {number} of {len(sorties)}"
+    raise ValueError(f"none of its {len(sorties)} sorties is {sortie.path.stem}")

@@ -1,0 +1,231 @@
+"""Build the MAVLink mission items of one sortie.
+
+A sortie is: take off above home, set the cruise speed, fly the waypoints, then land, return
+to launch or loiter. The items follow what QGroundControl writes for a multirotor and what
+PX4 and ArduPilot read:
+
+* Positional items use ``MAV_FRAME_GLOBAL_RELATIVE_ALT`` (altitude above home). Its ``_INT``
+  twin is, per MAVLink's common.xml, a deprecated synonym in MISSION_ITEM_INT (the message
+  itself carries the scaled integers); QGroundControl writes frame 3 and MAVSDK's importer
+  keeps it, so items written here compare equal to what those tools produce.
+* Items without a position (speed, RTL) use ``MAV_FRAME_MISSION`` with x = y = z = 0, as
+  QGroundControl writes them.
+* Parameters a multirotor ignores, or whose 0 means "none / the autopilot's default", are
+  0: NAV_TAKEOFF param1 (minimum pitch, fixed wings only), NAV_WAYPOINT param1-3 (hold
+  time, acceptance and pass radius), NAV_LAND param1-2 (abort altitude, precision-land
+  mode), NAV_LOITER_UNLIM param3 (radius, fixed wings), every param of RTL and of
+  ArduPilot's home item. The yaw (param4) of take-off, waypoint, land and loiter is NaN for
+  PX4, which reads NaN as "keep the current heading mode" (QGroundControl's
+  ``nanUnchanged``; 0 would mean "face north"). ArduPilot Copter ignores that yaw and
+  Mission Planner / QGroundControl's ArduPilot editor write 0, so ArduPilot items carry 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import astuple, dataclass
+from typing import Literal, NamedTuple
+
+from chaosmission.core.errors import PlanningError
+from chaosmission.core.items import MAV, MissionItem, degrees_to_e7
+
+Firmware = Literal["px4", "ardupilot"]
+EndAction = Literal["land", "rtl", "loiter"]
+
+FIRMWARES: tuple[str, ...] = ("px4", "ardupilot")
+END_ACTIONS: tuple[str, ...] = ("land", "rtl", "loiter")
+
+POSITIONAL_COMMANDS = frozenset(
+    {
+        MAV.MAV_CMD_NAV_WAYPOINT,
+        MAV.MAV_CMD_NAV_TAKEOFF,
+        MAV.MAV_CMD_NAV_LAND,
+        MAV.MAV_CMD_NAV_LOITER_UNLIM,
+        MAV.MAV_CMD_NAV_LOITER_TURNS,
+        MAV.MAV_CMD_NAV_LOITER_TIME,
+        MAV.MAV_CMD_NAV_LOITER_TO_ALT,
+        MAV.MAV_CMD_NAV_SPLINE_WAYPOINT,
+        MAV.MAV_CMD_NAV_VTOL_TAKEOFF,
+        MAV.MAV_CMD_NAV_VTOL_LAND,
+    }
+)
+"""NAV commands whose x/y is a place the vehicle flies to (QGC's ``specifiesCoordinate``)."""
+
+
+@dataclass(frozen=True)
+class MissionSettings:
+    """How a sortie is flown.
+
+    ``altitude_m`` is above home. The default of 40 m keeps well below the 120 m (400 ft)
+    ceiling that most open-category rules (EU 2019/947, FAA part 107) set, leaving room for
+    terrain rising under the path and for barometer drift, while staying above trees and
+    most buildings. ``speed_m_s`` is the ground speed set right after take-off.
+    """
+
+    altitude_m: float = 40.0
+    speed_m_s: float = 8.0
+    end: EndAction = "land"
+    firmware: Firmware = "px4"
+
+    def __post_init__(self) -> None:
+        if self.firmware not in FIRMWARES:
+            raise PlanningError(f"firmware {self.firmware!r}: expected one of {FIRMWARES}")
+        if self.end not in END_ACTIONS:
+            raise PlanningError(f"end action {self.end!r}: expected one of {END_ACTIONS}")
+        if not (math.isfinite(self.altitude_m) and self.altitude_m > 0):
+            raise PlanningError(f"altitude {self.altitude_m} m: must be a positive number")
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
+            raise PlanningError(f"speed {self.speed_m_s} m/s: must be a positive number")
+
+
+def build_mission(
+    waypoints: Sequence[tuple[float, float]],
+    home: tuple[float, float, float],
+    settings: MissionSettings,
+) -> tuple[MissionItem, ...]:
+    """Build the uploadable items of one sortie, seq from 0 and ``current`` = 1 on the first.
+
+    ``waypoints`` are (lat, lon) degrees, ``home`` is (lat, lon, alt AMSL m). The caller
+    decides whether RTL is safe; this only builds what it is told.
+    """
+    if not waypoints:
+        raise PlanningError("sortie has no waypoints: nothing to fly")
+    yaw = _unchanged_yaw(settings.firmware)
+    home_lat, home_lon, _ = home
+    steps: list[_Step] = []
+    if settings.firmware == "ardupilot":
+        steps.append(_home_step(home))
+    steps.append(_Step(_RELATIVE, MAV.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, yaw), home_lat,
+                       home_lon, settings.altitude_m))
+    steps.append(_speed_step(settings.speed_m_s))
+    steps.extend(
+        _Step(_RELATIVE, MAV.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, yaw), lat, lon,
+              settings.altitude_m)
+        for lat, lon in waypoints
+    )
+    steps.append(_end_step(settings, waypoints[-1], (home_lat, home_lon), yaw))
+    return tuple(_to_item(seq, step) for seq, step in enumerate(steps))
+
+
+_RELATIVE = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT
+_ZEROS = (0.0, 0.0, 0.0, 0.0)
+
+
+class _Step(NamedTuple):
+    """One item before numbering: frame, command, param1-4, position (degrees), z."""
+
+    frame: int
+    command: int
+    params: tuple[float, float, float, float]
+    lat: float
+    lon: float
+    z: float
+
+
+def _to_item(seq: int, step: _Step) -> MissionItem:
+    """Give a step its seq; the first item is current, every item auto-continues."""
+    p1, p2, p3, p4 = step.params
+    return MissionItem(
+        seq=seq,
+        frame=step.frame,
+        command=step.command,
+        current=1 if seq == 0 else 0,
+        autocontinue=1,
+        param1=p1,
+        param2=p2,
+        param3=p3,
+        param4=p4,
+        x=degrees_to_e7(step.lat),
+        y=degrees_to_e7(step.lon),
+        z=float(step.z),
+    )
+
+
+def _home_step(home: tuple[float, float, float]) -> _Step:
+    """ArduPilot's home item: NAV_WAYPOINT at home in MAV_FRAME_GLOBAL, z = home AMSL."""
+    lat, lon, alt_amsl = home
+    return _Step(MAV.MAV_FRAME_GLOBAL, MAV.MAV_CMD_NAV_WAYPOINT, _ZEROS, lat, lon, alt_amsl)
+
+
+def ardupilot_home_item(home: tuple[float, float, float]) -> MissionItem:
+    """Item 0 of an ArduPilot mission for ``home`` (lat, lon, alt AMSL), as current item."""
+    return _to_item(0, _home_step(home))
+
+
+def _unchanged_yaw(firmware: str) -> float:
+    """Param4 "yaw" of NAV items: NaN (keep heading mode) for PX4, 0 (ignored) for ArduPilot."""
+    return math.nan if firmware == "px4" else 0.0
+
+
+def _speed_step(speed_m_s: float) -> _Step:
+    """DO_CHANGE_SPEED as QGC's SpeedSection writes it for a multirotor.
+
+    param1 SPEED_TYPE_GROUNDSPEED (ArduPilot Copter treats air and ground speed alike as
+    horizontal speed, PX4 multicopters use param2 whatever the type), param2 the speed,
+    param3 -1 (throttle unchanged), param4 0 (absolute speed).
+    """
+    params = (float(MAV.SPEED_TYPE_GROUNDSPEED), float(speed_m_s), -1.0, 0.0)
+    return _Step(MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_DO_CHANGE_SPEED, params, 0.0, 0.0, 0.0)
+
+
+def _end_step(
+    settings: MissionSettings,
+    last_waypoint: tuple[float, float],
+    home_latlon: tuple[float, float],
+    yaw: float,
+) -> _Step:
+    """Build the final item: land at home (z 0), RTL (no position) or loiter at the end.
+
+    NAV_LAND param1 (abort altitude) and param2 (precision-land mode) are 0 = off / default;
+    NAV_LOITER_UNLIM param3 (radius) only matters to fixed wings and is 0.
+    """
+    if settings.end == "land":
+        return _Step(_RELATIVE, MAV.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, yaw), *home_latlon, 0.0)
+    if settings.end == "rtl":
+        return _Step(MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH, _ZEROS, 0.0, 0.0,
+                     0.0)
+    return _Step(_RELATIVE, MAV.MAV_CMD_NAV_LOITER_UNLIM, (0.0, 0.0, 0.0, yaw), *last_waypoint,
+                 settings.altitude_m)
+
+
+def count_items(n_waypoints: int, settings: MissionSettings) -> int:
+    """How many mission items a sortie with ``n_waypoints`` takes (home, take-off, speed, end)."""
+    fixed = 3 + (1 if settings.firmware == "ardupilot" else 0)
+    return n_waypoints + fixed
+
+
+def mission_positions(items: Sequence[MissionItem]) -> tuple[tuple[float, float], ...]:
+    """(lat, lon) of the items the vehicle flies to, in order.
+
+    ArduPilot's home item 0 is not a place the mission flies to (the vehicle is already
+    there), so it is left out; RTL has no position in the item itself.
+    """
+    return tuple(
+        (item.lat_deg, item.lon_deg)
+        for item in items
+        if item.command in POSITIONAL_COMMANDS and not is_ardupilot_home(item)
+    )
+
+
+def is_ardupilot_home(item: MissionItem) -> bool:
+    """Tell whether ``item`` is ArduPilot's home: seq 0, a waypoint in the AMSL frame."""
+    return (
+        item.seq == 0
+        and item.command == MAV.MAV_CMD_NAV_WAYPOINT
+        and item.frame in (MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT)
+    )
+
+
+def item_key(item: MissionItem) -> tuple[object, ...]:
+    """Return a comparison key for an item in which NaN equals NaN.
+
+    Dataclass equality compares floats with ``==``, so two items both carrying PX4's NaN
+    yaw would never compare equal; compare ``item_key`` values instead.
+    """
+    return tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in astuple(item))
+
+
+def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+    """Whether two item lists are field-for-field equal, NaN matching NaN."""
+    return len(a) == len(b) and all(item_key(x) == item_key(y) for x, y in zip(a, b, strict=True))
