@@ -210,7 +210,7 @@ def run_command(path: Path, out: Path) -> tuple[float, float, float, float, dict
 
 
 # Fields under this many cells run the command this many times (a second or two each, where
-# this machine's speed moves the most): the median and the range are printed.
+# the machine's speed moves the most): the median and the range are printed.
 SMALL_CELLS = 1_000_000
 SMALL_RUNS = 3
 

@@ -11,7 +11,7 @@ seed. Before every waypoint it predicts the next one as well as it can:
 * guided: chaosmission.planning.predictability's observer, the one a plan's report.json scores
   itself with, here on every waypoint.
 
-The baseline (issue 11) is the best guess of an observer who knows the field and the
+The baseline is the best guess of an observer who knows the field and the
 sub-region the next waypoint falls in, but not the algorithm: that sub-region's centre
 (the geometric median of a uniform point in a rectangle). The figure is the median of the
 observer's errors over every waypoint of every seed (transitions, laps and completion
@@ -197,8 +197,8 @@ def measure(case, seeds: int, runs) -> list[dict]:
 
 
 def limits(corridors: float, rows: list[dict]) -> list[str]:
-    """What a field's figures cannot reach and why (issue 11: the bench says so for that
-    field): the phases that no choice rule can hide, with their share and score."""
+    """What a field's figures cannot reach and why (the bench says so for
+    that field): the phases that no choice rule can hide, with their share and score."""
     notes = []
     if corridors >= CORRIDOR_NOTE_SHARE:
         notes.append(f"{corridors:.0%} of the free area is corridors under {CORRIDOR_SWATHS:g} "

@@ -13,8 +13,8 @@ largest distance from the planned line (the excursion the tracking allowance cov
 
 ``--fit`` flies calibration missions instead (random legs of 5-180 m and turns of 0-180
 degrees in a 680 m box, at 5 and 8 m/s) and fits the constants of
-chaosmission/flight_model.py by least squares on every leg's time, printing them beside the
-module's. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At the
+chaosmission/planning/flight_model.py by least squares on every leg's time, printing them
+beside the module's. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At the
 default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
 bench/out/sitl_flights.csv (or sitl_fit.csv).
 """
@@ -47,7 +47,8 @@ from chaosmission.mission.preflight import bundle_time, mission_facts  # noqa: E
 from chaosmission.mission.qgc_plan import read_plan, write_plan  # noqa: E402
 from chaosmission.mission.sortie_geojson import sortie_path  # noqa: E402
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie  # noqa: E402
-from chaosmission.vehicle.session import LinkSettings, open_vehicle  # noqa: E402
+from chaosmission.vehicle.link import LinkSettings  # noqa: E402
+from chaosmission.vehicle.session import open_vehicle  # noqa: E402
 from tests.sitl import HAVE_ARDUPILOT, HAVE_PX4, simulator  # noqa: E402
 
 OUT = REPO / "bench" / "out"
@@ -228,7 +229,7 @@ def main() -> None:
     firmwares = [f for f in (args.firmware or available) if available[f]]
     if not firmwares:
         sys.exit("no SITL found: set CHAOSMISSION_PX4_SITL / CHAOSMISSION_ARDUPILOT_SITL "
-                 "(../shared/sitl/README.md)")
+                 "(docs/vehicles.md)")
     if args.fit:
         rows = [row for firmware in firmwares for row in fit(firmware, args.speedup)]
         write_csv(str(OUT / "sitl_fit.csv"), rows)

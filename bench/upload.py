@@ -20,9 +20,11 @@ import time
 import shapely
 
 from chaosmission.core.errors import VehicleLinkError
-from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.core.items import MAV, MissionBundle, MissionItem
 from chaosmission.field.fence import fence_items, rally_items
-from chaosmission.vehicle.session import MAV, LinkSettings, UploadReport, upload_bundle_async
+from chaosmission.vehicle.link import LinkSettings
+from chaosmission.vehicle.session import upload_bundle_async
+from chaosmission.vehicle.transfer import UploadReport
 from sitl_mock import FaultConfig, MockVehicle, VehicleConfig, free_udp_port
 
 HOME = (47.397742, 8.545594, 488.0)

@@ -9,7 +9,7 @@ track vertices, and the geofence is checked on each flown segment.
 
 A mission is flown on the firmware's clock: each leg, the take-off, the landing and an RTL
 last as long as :mod:`chaosmission.planning.flight_model` says the real autopilot takes for them
-(the model PX4 and ArduPilot SITL confirm; README "Flight time"), at a constant speed
+(the model PX4 and ArduPilot SITL confirm; docs/flight-model.md), at a constant speed
 along the straight leg. So a flight on the mock takes as long as one on the real
 firmware, while its track stays the planned line (the real vehicles stray up to the
 tracking allowance from it at corners, which the mock does not imitate).
@@ -25,9 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from chaosmission.core.items import MissionItem
+from chaosmission.core.items import POSITIONAL_COMMANDS, MissionItem, is_ardupilot_home
 from chaosmission.field.projection import LocalFrame
-from chaosmission.mission.build import POSITIONAL_COMMANDS, is_ardupilot_home
 from chaosmission.planning.flight_model import FlightModel
 from sitl_mock.config import FenceAction, Flavour, MissionEnd, VehicleConfig
 from sitl_mock.fence import Geofence

@@ -1,6 +1,6 @@
 """Start PX4 (SIH) and ArduCopter SITL for tests and benchmarks, on loopback, bounded in time.
 
-The simulators are built outside the repository (../shared/sitl/README.md) and found
+The simulators are built outside the repository (docs/vehicles.md) and found
 through the environment: ``CHAOSMISSION_PX4_SITL`` (the PX4 build folder) and
 ``CHAOSMISSION_ARDUPILOT_SITL`` plus ``CHAOSMISSION_ARDUPILOT_DEFAULTS`` (the arducopter
 binary and its defaults file). Tests that need one are skipped, with the reason, where the
@@ -39,10 +39,10 @@ AP_DEFAULTS = os.environ.get("CHAOSMISSION_ARDUPILOT_DEFAULTS")
 HAVE_PX4 = bool(PX4_BUILD and os.access(f"{PX4_BUILD}/bin/px4", os.X_OK))
 HAVE_ARDUPILOT = bool(AP_BIN and os.access(AP_BIN, os.X_OK) and AP_DEFAULTS)
 needs_px4 = pytest.mark.skipif(not HAVE_PX4, reason="CHAOSMISSION_PX4_SITL not set "
-                               "(see ../shared/sitl/README.md)")
+                               "(see docs/vehicles.md)")
 needs_ardupilot = pytest.mark.skipif(
     not HAVE_ARDUPILOT, reason="CHAOSMISSION_ARDUPILOT_SITL/_DEFAULTS not set "
-    "(see ../shared/sitl/README.md)")
+    "(see docs/vehicles.md)")
 BOOT_TIMEOUT_S = 90.0
 MAV = mavutil.mavlink
 

@@ -10,10 +10,9 @@ import shapely
 
 from chaosmission.cli.main import main
 from chaosmission.core.errors import SafetyViolation
-from chaosmission.core.items import MAV
+from chaosmission.core.items import MAV, mission_positions
 from chaosmission.field.fence import fence_item_count
 from chaosmission.field.reader import load_field
-from chaosmission.mission.build import mission_positions
 from chaosmission.mission.exports import fit_field_for_vehicle
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.mission.sortie_geojson import read_sortie_geojson

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from chaosmission import flight_model as fm
+from chaosmission.planning import flight_model as fm
 from chaosmission.planning.flight_model import FlightModel, turn_angles
 
 FIRMWARES = ("px4", "ardupilot")

@@ -12,10 +12,10 @@ import pytest
 
 from chaosmission.cli.fly import coverage_basis, coverage_line
 from chaosmission.cli.main import main
-from chaosmission.cli.upload import Sortie
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.mission.sortie_geojson import sortie_path
 from chaosmission.vehicle.flight import FlightRecord
+from chaosmission.vehicle.sortie import Sortie
 from tests.conftest import MISSIONS
 
 pytest.importorskip("sitl_mock")

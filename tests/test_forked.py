@@ -155,7 +155,7 @@ def test_the_partitions_made_in_two_processes_are_the_partitions_made_in_one():
     out = run_fresh("""
 import numpy as np
 import chaosmission.planning.decomposition as decomposition
-from chaosmission import forked
+from chaosmission.core import forked
 rng = np.random.default_rng(5)
 free = np.ones((1000, 1000), dtype=bool)  # PARALLEL_CELLS
 for i, j, h, w in rng.integers(0, 900, (40, 4)):

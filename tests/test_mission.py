@@ -5,15 +5,8 @@ import pytest
 from pymavlink import mavutil
 
 from chaosmission.core.errors import PlanningError
-from chaosmission.core.items import degrees_to_e7
-from chaosmission.mission.build import (
-    MissionSettings,
-    build_mission,
-    count_items,
-    item_key,
-    mission_positions,
-    same_items,
-)
+from chaosmission.core.items import degrees_to_e7, item_key, mission_positions, same_items
+from chaosmission.mission.build import MissionSettings, build_mission, count_items
 
 MAV = mavutil.mavlink
 HOME = (47.3977507, 8.5456075, 488.9)

@@ -23,10 +23,10 @@ from pymavlink import mavutil
 from shapely.geometry import Point, Polygon
 
 from chaosmission.core.errors import ChaosmissionError, FieldError, PlanningError
-from chaosmission.core.items import MissionBundle, MissionItem
+from chaosmission.core.items import MissionBundle, MissionItem, same_items
 from chaosmission.field.fence import fence_items, fence_polygons, rally_items
 from chaosmission.field.projection import LocalFrame
-from chaosmission.mission.build import MissionSettings, build_mission, same_items
+from chaosmission.mission.build import MissionSettings, build_mission
 from chaosmission.mission.qgc_plan import read_plan, write_plan
 
 MAV = mavutil.mavlink

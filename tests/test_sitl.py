@@ -19,7 +19,8 @@ from chaosmission.cli.main import main
 from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie
-from chaosmission.vehicle.session import LinkSettings, open_vehicle
+from chaosmission.vehicle.link import LinkSettings
+from chaosmission.vehicle.session import open_vehicle
 from tests.conftest import MISSIONS
 from tests.sitl import needs_ardupilot, needs_px4, simulator
 

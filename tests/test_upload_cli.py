@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from chaosmission import errors
 from chaosmission.cli.main import main
+from chaosmission.core import errors
 from tests.conftest import MISSIONS
 
 pytest.importorskip("sitl_mock")

@@ -10,11 +10,11 @@ from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.mission_raw import MissionItem as RawItem
 from pymavlink import mavutil
 
-from chaosmission import errors
+from chaosmission.core import errors
 from chaosmission.core.errors import ChaosmissionError, ReadbackMismatch
 from chaosmission.core.items import MissionBundle, MissionItem
 from chaosmission.vehicle.mavsdk_timeout import set_link_timeout
-from chaosmission.vehicle.session import (
+from chaosmission.vehicle.transfer import (
     Stage,
     bundle_stages,
     compare_readback,

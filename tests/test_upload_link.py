@@ -26,15 +26,10 @@ from chaosmission.core.errors import (
 from chaosmission.core.items import MissionBundle, MissionItem
 from chaosmission.field.fence import fence_items, rally_items
 from chaosmission.mission.build import ardupilot_home_item
-from chaosmission.vehicle.session import (
-    HEARTBEAT_LOST_AFTER_S,
-    MAVSDK_RETRIES,
-    Hooks,
-    LinkSettings,
-    UploadReport,
-    bundle_stages,
-    upload_bundle_async,
-)
+from chaosmission.vehicle.link import LinkSettings
+from chaosmission.vehicle.session import MAVSDK_RETRIES, upload_bundle_async
+from chaosmission.vehicle.transfer import Hooks, UploadReport, bundle_stages
+from chaosmission.vehicle.watch import HEARTBEAT_LOST_AFTER_S
 
 sitl_mock = pytest.importorskip("sitl_mock")
 MAV = sitl_mock.MAV

@@ -5,8 +5,8 @@ import pytest
 from pymavlink import mavutil, mavwp
 
 from chaosmission.core.errors import FieldError
-from chaosmission.core.items import MissionBundle, MissionItem, degrees_to_e7
-from chaosmission.mission.build import MissionSettings, build_mission, same_items
+from chaosmission.core.items import MissionBundle, MissionItem, degrees_to_e7, same_items
+from chaosmission.mission.build import MissionSettings, build_mission
 from chaosmission.mission.waypoints_file import read_waypoints, write_waypoints
 
 MAV = mavutil.mavlink

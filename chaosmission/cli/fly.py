@@ -19,34 +19,24 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from chaosmission.cli.plan import add_plan_options
-from chaosmission.cli.upload import (
-    Capacity,
-    Sortie,
-    add_link_options,
-    check_safe,
-    plan_report,
-    preflight,
-    resolve_sortie,
-    sayer,
-    summary_line,
-    upload_with_bar,
-    vehicle_link,
-)
+from chaosmission.cli.options import add_link_options, add_mission_options, add_plan_options
+from chaosmission.cli.printing import sayer, summary_line, upload_with_bar
+from chaosmission.cli.target import Capacity, resolve_sortie, vehicle_link
 from chaosmission.core.errors import FlightFailed, PlanningError, SafetyViolation
 from chaosmission.core.items import MissionBundle
 from chaosmission.field.projection import LocalFrame, project_field
-from chaosmission.mission.exports import add_mission_options
 from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.planning.grid import Grid, rasterize, reachable
 from chaosmission.planning.metrics import flown_coverage
 from chaosmission.planning.pipeline import Plan
 from chaosmission.planning.safety import bundle_fence_shapes
 from chaosmission.vehicle.link import LinkSettings
+from chaosmission.vehicle.parameter_check import preflight
+from chaosmission.vehicle.sortie import Sortie, check_safe, plan_report
 
 if TYPE_CHECKING:  # mavsdk is loaded only when a flight starts
     from chaosmission.vehicle.flight import FlightRecord
-    from chaosmission.vehicle.session import UploadReport
+    from chaosmission.vehicle.transfer import UploadReport
 
 DEFAULT_TIME_FACTOR = 20.0
 #: Fixed allowance for link set-up and a slow landing in the flight bound (simulated s).
@@ -131,7 +121,8 @@ async def _upload_and_fly(
     from chaosmission.vehicle.session import open_vehicle
 
     async with open_vehicle(settings) as vehicle:
-        await preflight(vehicle, sortie, args)
+        await preflight(vehicle, sortie, sayer(args.quiet), skip=args.no_param_check,
+                        set_params=args.set_params, endurance_min=args.endurance_min)
         report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)
         sayer(args.quiet)("arming and starting the mission")
         limit_s = flight_limit_s(sortie.bundle, args.time_factor)

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from chaosmission.core.errors import PlanningError
@@ -35,22 +35,6 @@ EndAction = Literal["land", "rtl", "loiter"]
 
 FIRMWARES: tuple[str, ...] = ("px4", "ardupilot")
 END_ACTIONS: tuple[str, ...] = ("land", "rtl", "loiter")
-
-POSITIONAL_COMMANDS = frozenset(
-    {
-        MAV.MAV_CMD_NAV_WAYPOINT,
-        MAV.MAV_CMD_NAV_TAKEOFF,
-        MAV.MAV_CMD_NAV_LAND,
-        MAV.MAV_CMD_NAV_LOITER_UNLIM,
-        MAV.MAV_CMD_NAV_LOITER_TURNS,
-        MAV.MAV_CMD_NAV_LOITER_TIME,
-        MAV.MAV_CMD_NAV_LOITER_TO_ALT,
-        MAV.MAV_CMD_NAV_SPLINE_WAYPOINT,
-        MAV.MAV_CMD_NAV_VTOL_TAKEOFF,
-        MAV.MAV_CMD_NAV_VTOL_LAND,
-    }
-)
-"""NAV commands whose x/y is a place the vehicle flies to (QGC's ``specifiesCoordinate``)."""
 
 
 @dataclass(frozen=True)
@@ -193,39 +177,3 @@ def count_items(n_waypoints: int, settings: MissionSettings) -> int:
     """How many mission items a sortie with ``n_waypoints`` takes (home, take-off, speed, end)."""
     fixed = 3 + (1 if settings.firmware == "ardupilot" else 0)
     return n_waypoints + fixed
-
-
-def mission_positions(items: Sequence[MissionItem]) -> tuple[tuple[float, float], ...]:
-    """(lat, lon) of the items the vehicle flies to, in order.
-
-    ArduPilot's home item 0 is not a place the mission flies to (the vehicle is already
-    there), so it is left out; RTL has no position in the item itself.
-    """
-    return tuple(
-        (item.lat_deg, item.lon_deg)
-        for item in items
-        if item.command in POSITIONAL_COMMANDS and not is_ardupilot_home(item)
-    )
-
-
-def is_ardupilot_home(item: MissionItem) -> bool:
-    """Tell whether ``item`` is ArduPilot's home: seq 0, a waypoint in the AMSL frame."""
-    return (
-        item.seq == 0
-        and item.command == MAV.MAV_CMD_NAV_WAYPOINT
-        and item.frame in (MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT)
-    )
-
-
-def item_key(item: MissionItem) -> tuple[object, ...]:
-    """Return a comparison key for an item in which NaN equals NaN.
-
-    Dataclass equality compares floats with ``==``, so two items both carrying PX4's NaN
-    yaw would never compare equal; compare ``item_key`` values instead.
-    """
-    return tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in astuple(item))
-
-
-def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
-    """Whether two item lists are field-for-field equal, NaN matching NaN."""
-    return len(a) == len(b) and all(item_key(x) == item_key(y) for x, y in zip(a, b, strict=True))

@@ -1,10 +1,11 @@
 """From a plan to the files a vehicle and its operator use: one set per sortie.
 
 ``chaosmission plan`` calls :func:`fit_field_for_vehicle` before planning, so the path is
-planned against the very fence the vehicle will enforce, then passes the writers of
-:func:`exporter_from`'s :class:`Exporter` to the plan folder. The writers share it,
-which splits the plan into sorties once (every sortie through the safety gate, legs home
-included) and writes, for every sortie N (also when there is only one):
+planned against the very fence the vehicle will enforce, then passes the writers of its
+:class:`Exporter` (built from the options by :func:`chaosmission.cli.options.exporter_from`)
+to the plan folder. The writers share it, which splits the plan into sorties once (every
+sortie through the safety gate, legs home included) and writes, for every sortie N (also
+when there is only one):
 
 * ``sortie-NN.plan`` (QGroundControl, MAVSDK), ``sortie-NN.waypoints`` (QGC WPL 110,
   Mission Planner), ``sortie-NN.geojson`` (the flown track, for GIS tools);
@@ -19,14 +20,12 @@ directory, so a failure anywhere leaves no partial folder behind.
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TypeVar
 
 import numpy as np
 import shapely
@@ -46,15 +45,13 @@ from chaosmission.field.fence import (
 )
 from chaosmission.field.projection import LocalFrame, frame_centred_on
 from chaosmission.field.reader import Field, load_field
-from chaosmission.mission.build import END_ACTIONS, FIRMWARES, MissionSettings, build_mission
+from chaosmission.mission.build import MissionSettings, build_mission
 from chaosmission.mission.outputs import finite_or_none, report, write_json
 from chaosmission.mission.preflight import SortieNeeds, parameters_report, sortie_needs
 from chaosmission.mission.preview_worker import PreviewWorker
 from chaosmission.mission.qgc_plan import write_plan
 from chaosmission.mission.sortie_geojson import write_sortie_geojson
 from chaosmission.mission.sorties import (
-    DEFAULT_ENDURANCE_MIN,
-    DEFAULT_MAX_ITEMS,
     Patrol,
     Sortie,
     SortieLimits,
@@ -66,88 +63,13 @@ from chaosmission.planning.pipeline import Plan, PlanSettings
 from chaosmission.planning.safety import check_bundle
 
 Writer = Callable[[Plan, Path], None]
-T = TypeVar("T")
 
 FORMATS = ("plan", "waypoints", "geojson", "png")
 DEFAULT_MAX_FENCE_ITEMS = 64  # PX4's default fence vertex storage (see fence.fit_fence)
-_DEFAULTS = MissionSettings()
 
 
 class ExportError(PlanningError):
     """A mission option that parses but cannot be exported."""
-
-
-def add_mission_options(parser: argparse.ArgumentParser) -> None:
-    """The options that turn a plan into sorties and files."""
-    g = parser.add_argument_group("mission and vehicle")
-    g.add_argument("--altitude-m", type=float, default=_DEFAULTS.altitude_m,
-                   help=f"flight altitude above home (default {_DEFAULTS.altitude_m:g})")
-    g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
-                   help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
-    g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
-                   help="how each sortie ends: land at home (default), rtl (only where the "
-                        "straight line home is safe; else the safe leg and land), or loiter "
-                        "above home")
-    g.add_argument("--firmware", choices=FIRMWARES, default=_DEFAULTS.firmware,
-                   help="autopilot the files are for, and whose flight model times and "
-                        "shapes the patrol (default px4)")
-    g.add_argument("--tracking-allowance-m", type=float, default=None, metavar="M",
-                   help="added to both margins while planning, for the vehicle's own "
-                        "excursion from the planned line at corners (default: the "
-                        "firmware's measured one, 3 for px4, 2 for ardupilot)")
-    g.add_argument("--max-items", type=int, default=DEFAULT_MAX_ITEMS,
-                   help=f"mission items the vehicle stores per sortie (default "
-                        f"{DEFAULT_MAX_ITEMS}, PX4's default; ArduPilot on 16 KiB ~650)")
-    g.add_argument("--endurance-min", type=float, default=DEFAULT_ENDURANCE_MIN,
-                   help=f"flight time per battery, reserve already taken off (default "
-                        f"{DEFAULT_ENDURANCE_MIN:g})")
-    g.add_argument("--budget-km", type=float, default=None,
-                   help="distance for the whole patrol; stop when it is reached "
-                        "(default: fly the whole path)")
-    g.add_argument("--max-fence-items", type=int, default=DEFAULT_MAX_FENCE_ITEMS,
-                   help=f"fence vertices the vehicle stores; the fence is simplified "
-                        f"(only ever made stricter) to fit (default {DEFAULT_MAX_FENCE_ITEMS})")
-    g.add_argument("--format", type=_formats, default=FORMATS,
-                   help=f"comma-separated files to write per sortie: {','.join(FORMATS)} "
-                        "(default all)")
-
-
-def _formats(text: str) -> tuple[str, ...]:
-    names = tuple(name.strip() for name in text.split(",") if name.strip())
-    unknown = [name for name in names if name not in FORMATS]
-    if unknown or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown format {', '.join(unknown) or repr(text)}; choose from {','.join(FORMATS)}")
-    return names
-
-
-def _option(args: argparse.Namespace, name: str, default: T) -> T:
-    """An option's value, or its default when the command has no such option (or None).
-
-    ``upload`` and ``fly`` plan through ``plan_into`` with parsers of their own, which may
-    lack the mission options or give them other defaults.
-    """
-    value = getattr(args, name, None)
-    return default if value is None else value
-
-
-def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
-    """How sorties are flown, from the parsed options."""
-    return MissionSettings(
-        altitude_m=_option(args, "altitude_m", _DEFAULTS.altitude_m),
-        speed_m_s=_option(args, "speed_m_s", _DEFAULTS.speed_m_s),
-        end=_option(args, "end", _DEFAULTS.end),
-        firmware=_option(args, "firmware", _DEFAULTS.firmware),
-    )
-
-
-def limits_from(args: argparse.Namespace) -> SortieLimits:
-    """The sortie limits from the parsed options."""
-    return SortieLimits(
-        max_items=_option(args, "max_items", DEFAULT_MAX_ITEMS),
-        endurance_min=_option(args, "endurance_min", DEFAULT_ENDURANCE_MIN),
-        budget_km=getattr(args, "budget_km", None),
-    )
 
 
 @dataclass(frozen=True)
@@ -330,13 +252,6 @@ class _Margins:
 def _free_area_m2(field: Field, frame: LocalFrame) -> float:
     """Fence minus every no-fly zone, in square metres."""
     return local_area(free_area(field.geofence, field.nofly), frame)
-
-
-def exporter_from(args: argparse.Namespace, fence_fit: FieldFit | None = None) -> Exporter:
-    """The exporter for the options (bad mission options are refused here, before any
-    planning work)."""
-    return Exporter(mission_settings_from(args), limits_from(args), fence_fit,
-                    tuple(_option(args, "format", FORMATS)))
 
 
 @dataclass(frozen=True)

@@ -36,9 +36,17 @@ from typing import Any
 
 from chaosmission.core.atomic import atomic_write_text
 from chaosmission.core.errors import FieldError, PlanningError
-from chaosmission.core.items import MAV, MissionBundle, MissionItem, numbered, position_int
+from chaosmission.core.items import (
+    MAV,
+    POSITIONAL_COMMANDS,
+    MissionBundle,
+    MissionItem,
+    is_ardupilot_home,
+    numbered,
+    position_int,
+)
 from chaosmission.field.fence import FenceShape, fence_shapes, rally_items, shape_items
-from chaosmission.mission.build import POSITIONAL_COMMANDS, ardupilot_home_item, is_ardupilot_home
+from chaosmission.mission.build import ardupilot_home_item
 
 PLAN_FILE_VERSION = 1
 MISSION_VERSION = 2

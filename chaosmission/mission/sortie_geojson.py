@@ -20,8 +20,13 @@ from typing import Any
 
 from chaosmission.core.atomic import atomic_write_text
 from chaosmission.core.errors import FieldError
-from chaosmission.core.items import MAV, MissionBundle, degrees_to_e7
-from chaosmission.mission.build import is_ardupilot_home, mission_positions
+from chaosmission.core.items import (
+    MAV,
+    MissionBundle,
+    degrees_to_e7,
+    is_ardupilot_home,
+    mission_positions,
+)
 
 
 @dataclass(frozen=True)

@@ -28,13 +28,16 @@ import numpy as np
 
 from chaosmission.core.atomic import atomic_write_text
 from chaosmission.core.errors import FieldError
-from chaosmission.core.items import MAV, MissionBundle, MissionItem, numbered, position_int
-from chaosmission.mission.build import (
-    FIRMWARES,
+from chaosmission.core.items import (
+    MAV,
     POSITIONAL_COMMANDS,
-    ardupilot_home_item,
+    MissionBundle,
+    MissionItem,
     is_ardupilot_home,
+    numbered,
+    position_int,
 )
+from chaosmission.mission.build import FIRMWARES, ardupilot_home_item
 
 HEADER = "QGC WPL 110"
 COLUMNS = 12

@@ -31,9 +31,9 @@ legs and sharp corners. This module turns a waypoint polyline into seconds, per 
 
 The leg before a landing or an RTL ends at rest (neither firmware blends a waypoint into a
 landing), and so does the first leg's start after take-off. The fitted constants were
-measured on PX4 v1.15 SIH and ArduCopter 4.7-dev SITL with default parameters (README:
-"Flight time"); a real airframe's tuning changes them a little, which is why a sortie is
-sized with a reserve on top of this estimate (``--endurance-min`` is after the reserve).
+measured on PX4 v1.15 SIH and ArduCopter 4.7-dev SITL with default parameters
+(docs/flight-model.md); a real airframe's tuning changes them a little, which is why a sortie
+is sized with a reserve on top of this estimate (``--endurance-min`` is after the reserve).
 """
 
 from __future__ import annotations

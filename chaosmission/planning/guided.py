@@ -139,7 +139,7 @@ GUESS_ROUNDS = 8
 # path they save: at 6 swaths, laps were 2-7 % of the random fields' and the farm's
 # waypoints, all guessed exactly, and they held the fields' score at 0.53-0.66; the edge
 # candidates sweep those edge strips instead, for about 0.1 A/w more path to 90 %
-# (bench/predictability.py --fields, README).
+# (bench/predictability.py --fields, docs/benchmarks.md).
 LAP_MIN_SWATHS = 12.0
 # A sub-region narrower than this many swaths is a corridor: a path there sweeps it end to
 # end whatever it does, with little room to hide where along it the drone goes next (the
@@ -158,7 +158,7 @@ CORRIDOR_LAP_SWATHS = 6.0
 # left), and the choice among the best few alone was easy to foresee (the random fields'
 # coverage phase at 0.57-0.71 and completion at 0.37-0.71 of the blind guess). Wider
 # sub-regions keep the share: looser there, missions/large took more path to 90 % than its
-# goal allows (2.01-2.02 A/w against 2.00; bench/predictability.py, README).
+# goal allows (2.01-2.02 A/w against 2.00; bench/predictability.py, docs/benchmarks.md).
 NARROW_SWATHS = 6.0
 # Of each draw of the candidates in a sub-region that is not lapped, this many lie on the
 # border of its lap rectangle (the first on the side the last waypoint lies on, if any): a

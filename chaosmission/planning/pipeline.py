@@ -60,11 +60,10 @@ DEFAULT_N1 = 420
 # finished; the completion phase then fills what is left.
 MAX_LOOPS = 100_000
 # The guided settings each --stealth level stands for, along the trade-off between coverage
-# per metre and unpredictability that bench/predictability.py measures (README):
-# - low: a lap of every sub-region with room for one and of every long corridor (the earlier
-#   default): the edge strips are swept once and cheaply, but on a field of many small
-#   sub-regions the laps' corners, which an observer can foresee, are a quarter of the
-#   waypoints;
+# per metre and unpredictability that bench/predictability.py measures (docs/benchmarks.md):
+# - low: a lap of every sub-region with room for one and of every long corridor: the edge
+#   strips are swept once and cheaply, but on a field of many small sub-regions the laps'
+#   corners, which an observer can foresee, are a quarter of the waypoints;
 # - default: laps only where a sub-region is LAP_MIN_SWATHS swaths across, edge candidates
 #   elsewhere;
 # - high: no laps at all (about 10 % more path to 90 % on the square).

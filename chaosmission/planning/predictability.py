@@ -9,7 +9,7 @@ geometric median stands in for the planner's estimate of its guess), then steere
 from that, and predicts the geometric median of those choices. A lap's corners it knows,
 except the lap's secret direction.
 
-The score (issue 11) divides the median of its errors by the median error of the best
+The score divides the median of its errors by the median error of the best
 blind guess: the centre of the sub-region the waypoint falls in (the geometric median of
 a uniform point in a rectangle), the guess of someone who knows the field and that
 sub-region but not the algorithm. 1: the observer learns nothing usable; 0: it knows the

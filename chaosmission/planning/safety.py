@@ -29,10 +29,16 @@ import shapely
 from shapely.geometry import Polygon
 
 from chaosmission.core.errors import SafetyViolation
-from chaosmission.core.items import MAV, MissionBundle, MissionItem
+from chaosmission.core.items import (
+    MAV,
+    POSITIONAL_COMMANDS,
+    MissionBundle,
+    MissionItem,
+    is_ardupilot_home,
+    mission_positions,
+)
 from chaosmission.field.fence import fence_polygons
 from chaosmission.field.projection import LocalField, project_field
-from chaosmission.mission.build import POSITIONAL_COMMANDS, is_ardupilot_home, mission_positions
 
 TOLERANCE_M = 1e-6
 

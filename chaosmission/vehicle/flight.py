@@ -38,7 +38,8 @@ from chaosmission.core.errors import FlightFailed, LinkLost
 from chaosmission.core.items import MAV, MissionBundle
 from chaosmission.field.fence import fence_polygons
 from chaosmission.field.projection import LocalFrame
-from chaosmission.vehicle.session import VehicleSession, autopilot_message
+from chaosmission.vehicle.session import VehicleSession
+from chaosmission.vehicle.transfer import autopilot_message
 
 POSITION_RATE_HZ = 10.0
 #: How long to keep asking a freshly booted autopilot to arm (wall seconds).

@@ -1,0 +1,313 @@
+"""The command line's option groups, and the settings they stand for.
+
+``plan``, ``upload`` and ``fly`` share the planning and mission options (``upload`` and ``fly``
+plan a field first when given one) and ``upload`` and ``fly`` the link options; each option is
+defined once, here, with the check that turns it into a setting or refuses it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import TypeVar
+
+from chaosmission.core.errors import ChaosmissionError
+from chaosmission.mission.build import END_ACTIONS, FIRMWARES, MissionSettings
+from chaosmission.mission.exports import DEFAULT_MAX_FENCE_ITEMS, FORMATS, Exporter, FieldFit
+from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN, DEFAULT_MAX_ITEMS, SortieLimits
+from chaosmission.planning.coverage import ORDERS
+from chaosmission.planning.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
+from chaosmission.planning.metrics import DEFAULT_SWATH_M
+from chaosmission.planning.pipeline import (
+    DEFAULT_FENCE_MARGIN_M,
+    DEFAULT_N1,
+    DEFAULT_NOFLY_MARGIN_M,
+    DEFAULT_RESOLUTION_M,
+    STEALTH,
+    PlanSettings,
+    tracking_allowance,
+)
+
+DEFAULT_OUT_ROOT = Path("chaosmission-out")
+FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
+
+
+MAX_N1 = 10_000_000
+T = TypeVar("T")
+_DEFAULTS = MissionSettings()
+
+
+class UsageError(ChaosmissionError):
+    """A command-line value that parses but makes no sense."""
+
+    exit_code = 2
+
+
+def _grid_angle(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or degrees, got {text!r}") from None
+
+
+def add_plan_options(parser: argparse.ArgumentParser) -> None:
+    """Every planning option, shared by ``plan``, ``upload`` and ``fly``."""
+    g = parser.add_argument_group("planning")
+    g.add_argument("--seed", type=int, default=None,
+                   help="integer seed to replay a patrol; default: 128 secure random bits, "
+                        "recorded in report.json")
+    g.add_argument("--k", type=float, default=8.0,
+                   help="Standard map parameter K (default 8: full mapping, largest Lyapunov "
+                        "exponent in the paper)")
+    g.add_argument("--n1", type=int, default=DEFAULT_N1,
+                   help=f"chaotic iterations per loop, split by sub-region area "
+                        f"(default {DEFAULT_N1})")
+    g.add_argument("--loops", type=int, default=1,
+                   help="loops of the coverage connected-path (default 1); guided: each "
+                        "loop is a new pass over the whole field, lap included")
+    g.add_argument("--order", choices=ORDERS, default="cw",
+                   help="order of sub-regions: clockwise, counter-clockwise, or random per loop")
+    g.add_argument("--resolution-m", type=float, default=DEFAULT_RESOLUTION_M,
+                   help=f"grid cell size in metres (default {DEFAULT_RESOLUTION_M:g})")
+    g.add_argument("--fence-margin-m", type=float, default=DEFAULT_FENCE_MARGIN_M,
+                   help=f"keep this far inside the geofence (default {DEFAULT_FENCE_MARGIN_M:g})")
+    g.add_argument("--nofly-margin-m", type=float, default=DEFAULT_NOFLY_MARGIN_M,
+                   help=f"keep this far from no-fly zones (default {DEFAULT_NOFLY_MARGIN_M:g})")
+    g.add_argument("--swath-m", type=float, default=DEFAULT_SWATH_M,
+                   help=f"sensor swath width for the coverage figures "
+                        f"(default {DEFAULT_SWATH_M:g})")
+    g.add_argument("--grid-angle", type=_grid_angle, default="auto",
+                   help="grid rotation in degrees, or 'auto' to align it with the field")
+    g.add_argument("--decomposition", default="best",
+                   choices=["best", "paper", "top_bottom", "bottom_top", "left_right",
+                            "right_left", "greedy_rows", "greedy_columns", "largest_first"],
+                   help="sub-region decomposition: fewest sub-regions over all methods (best), "
+                        "over the paper's four merge directions (paper), or one by name")
+    g.add_argument("--method", choices=["guided", "paper"], default="guided",
+                   help="guided (default): secret-keyed Standard-map candidates chosen by "
+                        "coverage; paper: the paper's covering procedure as written")
+    g.add_argument("--candidates", type=int, default=DEFAULT_CANDIDATES,
+                   help=f"guided: keyed orbits to choose each waypoint from (default "
+                        f"{DEFAULT_CANDIDATES}); more cover faster but are easier to predict")
+    g.add_argument("--accept-share", type=float, default=ACCEPT_SHARE, metavar="S",
+                   help=f"guided: candidates within this share (0-1] of the best coverage per "
+                        f"metre may be flown, the one farthest from an observer's likely guess "
+                        f"is (default {ACCEPT_SHARE:g}); 1 is pure greed; lower gives up more "
+                        f"coverage per metre for room to steer (bench/predictability.py "
+                        f"prints the trade-off)")
+    g.add_argument("--until-coverage", type=float, default=None, metavar="F",
+                   help="guided: fly loops until this share of the free cells is covered "
+                        "(0-1], then complete it; replaces --loops")
+    g.add_argument("--complete", action="store_true",
+                   help="guided: finish with a completion phase that covers every free cell "
+                        "(in the last pass, with --loops)")
+    g.add_argument("--stealth", choices=list(STEALTH), default="default",
+                   help="guided: low laps every sub-region with room for it and every long "
+                        "corridor (least path for coverage, but the laps' corners can be "
+                        "foreseen); default laps only "
+                        f"sub-regions {LAP_MIN_SWATHS:g} swaths across; "
+                        "high flies no laps "
+                        "(about 10 %% more path to 90 %% coverage; docs/benchmarks.md, bench/"
+                        "predictability.py)")
+    g.add_argument("--no-predictability", action="store_true",
+                   help="guided: skip the plan's own unpredictability score in report.json "
+                        "(an observer who knows the method guesses a sample of the waypoints "
+                        "while they are planned, which costs planning time)")
+    g.add_argument("--no-perimeter", action="store_true",
+                   help="guided: no lap of any sub-region's edges, edge candidates in every "
+                        "sub-region instead (as --stealth high does)")
+
+
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Refuse values that parse but cannot be planned with: not finite, negative, huge."""
+    for name in FINITE_OPTIONS:
+        if not math.isfinite(getattr(args, name)):
+            raise UsageError(f"--{name.replace('_', '-')} must be a finite number")
+    if isinstance(args.grid_angle, float) and not math.isfinite(args.grid_angle):
+        raise UsageError("--grid-angle must be 'auto' or a finite number of degrees")
+    for name in ("fence_margin_m", "nofly_margin_m"):
+        if getattr(args, name) < 0:
+            raise UsageError(f"--{name.replace('_', '-')} must not be negative")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError("--seed must be a non-negative integer")
+    if args.n1 > MAX_N1:
+        raise UsageError(f"--n1 must be at most {MAX_N1}")
+
+
+def settings_from(args: argparse.Namespace) -> PlanSettings:
+    """The PlanSettings the parsed options ask for."""
+    _check_numbers(args)
+    for name in ("n1", "loops"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be at least 1, got {getattr(args, name)}")
+    for name in ("resolution_m", "swath_m"):
+        if not getattr(args, name) > 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be positive")
+    until = getattr(args, "until_coverage", None)
+    if until is not None and not 0 < until <= 1:
+        raise UsageError(f"--until-coverage must be in (0, 1], got {until}")
+    if getattr(args, "candidates", DEFAULT_CANDIDATES) < 1:
+        raise UsageError("--candidates must be at least 1")
+    share = getattr(args, "accept_share", ACCEPT_SHARE)
+    if not 0 < share <= 1:  # also refuses nan
+        raise UsageError(f"--accept-share must be in (0, 1], got {share}")
+    firmware = getattr(args, "firmware", None) or PlanSettings.firmware
+    allowance = getattr(args, "tracking_allowance_m", None)
+    if allowance is None:
+        allowance = tracking_allowance(firmware)
+    elif not (math.isfinite(allowance) and allowance >= 0):
+        raise UsageError("--tracking-allowance-m must be a finite distance >= 0")
+    speed = getattr(args, "speed_m_s", None) or PlanSettings.speed_m_s
+    if not (math.isfinite(speed) and speed > 0):
+        raise UsageError("--speed-m-s must be a positive number")
+    return PlanSettings(
+        method=getattr(args, "method", "guided"),
+        candidates=getattr(args, "candidates", DEFAULT_CANDIDATES),
+        accept_share=share,
+        **_stealth(args),
+        score_predictability=not getattr(args, "no_predictability", False),
+        until_coverage=until,
+        complete=True if getattr(args, "complete", False) else None,
+        k=args.k, n1=args.n1, loops=args.loops, order=args.order,
+        resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
+        nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
+        decomposition=args.decomposition, seed=args.seed,
+        speed_m_s=speed, firmware=firmware, tracking_allowance_m=allowance,
+    )
+
+
+def _stealth(args: argparse.Namespace) -> dict:
+    """The lap and edge-candidate settings of ``--stealth``, ``--no-perimeter`` on top."""
+    preset = {"perimeter": True, **STEALTH[getattr(args, "stealth", "default")]}
+    if getattr(args, "no_perimeter", False):
+        preset["perimeter"] = False
+    return preset
+
+
+def add_mission_options(parser: argparse.ArgumentParser) -> None:
+    """The options that turn a plan into sorties and files."""
+    g = parser.add_argument_group("mission and vehicle")
+    g.add_argument("--altitude-m", type=float, default=_DEFAULTS.altitude_m,
+                   help=f"flight altitude above home (default {_DEFAULTS.altitude_m:g})")
+    g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
+                   help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
+    g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
+                   help="how each sortie ends: land at home (default), rtl (only where the "
+                        "straight line home is safe; else the safe leg and land), or loiter "
+                        "above home")
+    g.add_argument("--firmware", choices=FIRMWARES, default=_DEFAULTS.firmware,
+                   help="autopilot the files are for, and whose flight model times and "
+                        "shapes the patrol (default px4)")
+    g.add_argument("--tracking-allowance-m", type=float, default=None, metavar="M",
+                   help="added to both margins while planning, for the vehicle's own "
+                        "excursion from the planned line at corners (default: the "
+                        "firmware's measured one, 3 for px4, 2 for ardupilot)")
+    g.add_argument("--max-items", type=int, default=DEFAULT_MAX_ITEMS,
+                   help=f"mission items the vehicle stores per sortie (default "
+                        f"{DEFAULT_MAX_ITEMS}, PX4's default; ArduPilot on 16 KiB ~650)")
+    g.add_argument("--endurance-min", type=float, default=DEFAULT_ENDURANCE_MIN,
+                   help=f"flight time per battery, reserve already taken off (default "
+                        f"{DEFAULT_ENDURANCE_MIN:g})")
+    g.add_argument("--budget-km", type=float, default=None,
+                   help="distance for the whole patrol; stop when it is reached "
+                        "(default: fly the whole path)")
+    g.add_argument("--max-fence-items", type=int, default=DEFAULT_MAX_FENCE_ITEMS,
+                   help=f"fence vertices the vehicle stores; the fence is simplified "
+                        f"(only ever made stricter) to fit (default {DEFAULT_MAX_FENCE_ITEMS})")
+    g.add_argument("--format", type=_formats, default=FORMATS,
+                   help=f"comma-separated files to write per sortie: {','.join(FORMATS)} "
+                        "(default all)")
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    unknown = [name for name in names if name not in FORMATS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown format {', '.join(unknown) or repr(text)}; choose from {','.join(FORMATS)}")
+    return names
+
+
+def _option(args: argparse.Namespace, name: str, default: T) -> T:
+    """An option's value, or its default when the command has no such option (or None).
+
+    ``upload`` and ``fly`` plan through ``plan_into`` with parsers of their own, which may
+    lack the mission options or give them other defaults.
+    """
+    value = getattr(args, name, None)
+    return default if value is None else value
+
+
+def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
+    """How sorties are flown, from the parsed options."""
+    return MissionSettings(
+        altitude_m=_option(args, "altitude_m", _DEFAULTS.altitude_m),
+        speed_m_s=_option(args, "speed_m_s", _DEFAULTS.speed_m_s),
+        end=_option(args, "end", _DEFAULTS.end),
+        firmware=_option(args, "firmware", _DEFAULTS.firmware),
+    )
+
+
+def limits_from(args: argparse.Namespace) -> SortieLimits:
+    """The sortie limits from the parsed options."""
+    return SortieLimits(
+        max_items=_option(args, "max_items", DEFAULT_MAX_ITEMS),
+        endurance_min=_option(args, "endurance_min", DEFAULT_ENDURANCE_MIN),
+        budget_km=getattr(args, "budget_km", None),
+    )
+
+
+def exporter_from(args: argparse.Namespace, fence_fit: FieldFit | None = None) -> Exporter:
+    """The exporter for the options (bad mission options are refused here, before any
+    planning work)."""
+    return Exporter(mission_settings_from(args), limits_from(args), fence_fit,
+                    tuple(_option(args, "format", FORMATS)))
+
+
+def add_link_options(parser: argparse.ArgumentParser) -> None:
+    """Add the options shared by ``upload`` and ``fly``: input, link, sortie, output."""
+    parser.add_argument(
+        "target",
+        metavar="FIELD_OR_DIR_OR_PLAN",
+        help="a field (.geojson/.json, planned first), a `chaosmission plan` output folder, "
+        "or a QGroundControl .plan file",
+    )
+    parser.add_argument(
+        "--sortie", type=int, default=None, metavar="N",
+        help="which sortie of a plan folder to send (default: the first)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="DIR",
+        help="when planning a field: the plan folder to keep (default: a new timestamped "
+        f"folder under ./{DEFAULT_OUT_ROOT}/)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--timeout-s", type=float, default=None, metavar="S",
+        help="MAVSDK's per-message link timeout (default 0.5); raise it for slow telemetry "
+        "radios",
+    )  # fmt: skip
+    parser.add_argument(
+        "--connect-timeout-s", type=float, default=10.0, metavar="S",
+        help="how long to wait for the vehicle's first heartbeat (default 10)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--attempts", type=int, default=3, metavar="N",
+        help="times a transfer is started over after MAVSDK gave up on a lossy link while "
+        "the vehicle is still heard (default 3)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress bar and no step-by-step lines"
+    )
+    params = parser.add_mutually_exclusive_group()
+    params.add_argument(
+        "--set-params", action="store_true",
+        help="set the vehicle parameters the pre-flight check finds wrong to the values "
+        "the sortie needs, and read them back, before uploading",
+    )  # fmt: skip
+    params.add_argument(
+        "--no-param-check", action="store_true",
+        help="upload without reading and checking the vehicle's parameters",
+    )  # fmt: skip
