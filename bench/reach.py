@@ -51,7 +51,13 @@ from chaosmission.flight_model import FlightModel  # noqa: E402
 from chaosmission.grid import rasterize, reachable  # noqa: E402
 from chaosmission.metrics import first_cover_leg  # noqa: E402
 from chaosmission.mission import MissionSettings  # noqa: E402
-from chaosmission.pipeline import Plan, PlanSettings, plan_field, tracking_allowance  # noqa: E402
+from chaosmission.pipeline import (  # noqa: E402
+    STEALTH,
+    Plan,
+    PlanSettings,
+    plan_field,
+    tracking_allowance,
+)
 from chaosmission.reach import Reach, _used_parts, field_reach  # noqa: E402
 from chaosmission.sorties import SortieLimits, plan_sorties  # noqa: E402
 
@@ -270,27 +276,55 @@ def random_fields(seed: int) -> Case:
 VARIANTS = {"default": {}, "complete": {"complete": True}}
 
 
-def measure_case(case: Case, firmware: str, seeds: list[int], variants: list[str]
+def variant(text: str) -> tuple[str, dict]:
+    """A named variant: ``default``, ``complete``, or ``NAME:key=value,key=value`` with
+    PlanSettings fields (numbers, true/false, none, or text; stealth=low|high too)."""
+    if ":" not in text:
+        return text, VARIANTS[text]
+    name, spec = text.split(":", 1)
+    options: dict = {}
+    for item in filter(None, spec.split(",")):
+        key, value = item.split("=", 1)
+        low = value.lower()
+        if key == "stealth":
+            options.update(STEALTH[value])
+            continue
+        options[key] = (True if low == "true" else False if low == "false" else None
+                        if low == "none" else _number(value))
+    return name, options
+
+
+def _number(text: str):
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+
+def measure_case(case: Case, firmware: str, seeds: list[int], variants: list[tuple[str, dict]]
                  ) -> list[dict]:
     """Rows for the survey and each plan variant, medians over seeds."""
     rows = []
     per: dict[str, list[dict]] = {"survey": []}
     reach = None
-    for variant in variants:
-        per[variant] = []
+    for name, options in variants:
+        per[name] = []
         for seed in seeds:
             settings = PlanSettings(swath_m=case.swath_m, fence_margin_m=case.margins[0],
                                     nofly_margin_m=case.margins[1], firmware=firmware,
                                     tracking_allowance_m=tracking_allowance(firmware),
                                     seed=seed, score_predictability=False,
-                                    **VARIANTS[variant])
+                                    **options)
             start = time.perf_counter()
             planned = plan_field(case.field, settings)
             plan_s = time.perf_counter() - start
             if reach is None:
                 reach = field_reach_of(planned)
                 per["survey"].append(survey_figures(planned, reach, firmware))
-            per[variant].append({**plan_figures(planned, reach, firmware), "plan_s": plan_s})
+            per[name].append({**plan_figures(planned, reach, firmware), "plan_s": plan_s})
     survey = per["survey"][0]
     for name, runs in per.items():
         keys = [k for k in runs[0] if isinstance(runs[0][k], (int, float))]
@@ -319,10 +353,14 @@ def main() -> None:
     parser.add_argument("--firmware", action="append", choices=["px4", "ardupilot"])
     parser.add_argument("--seeds", type=int, default=1, help="seeds 5, 6, ... (default 1)")
     parser.add_argument("--complete", action="store_true", help="also plan with --complete")
+    parser.add_argument("--variant", action="append", type=variant,
+                        help="default, complete, or NAME:key=value,... (PlanSettings fields)")
     parser.add_argument("--csv", default=str(REPO / "bench" / "out" / "reach.csv"))
     args = parser.parse_args()
     seeds = list(range(5, 5 + args.seeds))
-    variants = ["default", "complete"] if args.complete else ["default"]
+    variants = args.variant or [variant("default")]
+    if args.complete:
+        variants.append(variant("complete"))
     rows = []
     print(f"{'field':11} {'fw':9} {'method':9} {'R/W':>6} {'cov R':>6} {'cov W':>6} "
           f"{'inside':>6} {'rep.':>6} {'T90':>6} {'T99':>6} {'x90':>5} {'x99':>5} "

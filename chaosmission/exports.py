@@ -469,7 +469,7 @@ class Exporter:
     def report_sections(self, plan: Plan) -> dict:
         """What the exports add to report.json."""
         patrol = self.patrol(plan)
-        sorties = [sortie_report(s, plan.grid.free_area_m2) for s in patrol.sorties]
+        sorties = [sortie_report(s, plan.coverage_grid.free_area_m2) for s in patrol.sorties]
         return {
             "sorties": sorties,
             "patrol": patrol_report(patrol, self.limits, self.settings),
@@ -512,7 +512,8 @@ def fence_polygons_lonlat(plan: Plan) -> tuple[Polygon, tuple[Polygon, ...]]:
 
 
 def sortie_report(sortie: Sortie, free_area_m2: float) -> dict:
-    """One sortie's figures for report.json (coverage as fractions of the free area)."""
+    """One sortie's figures for report.json (coverage as fractions of R, the area the
+    camera can reach, whose area is ``free_area_m2``)."""
     return {
         "sortie": sortie.index,
         "file": sortie_name(sortie.index),
@@ -544,6 +545,9 @@ def patrol_report(patrol: Patrol, limits: SortieLimits, settings: MissionSetting
         "flight_time_s": round(patrol.total_flight_time_s, 1),
         "items": patrol.total_items,
         "coverage_after": patrol.coverage_after,
+        "coverage": None if patrol.coverage_shares is None else dict(zip(
+            ("of_reach", "of_field", "of_field_inside_margins"), patrol.coverage_shares,
+            strict=True)),
         "home": patrol.home_source,
         "stopped_by": patrol.stopped_by,
         "path_waypoints": patrol.path_waypoints,

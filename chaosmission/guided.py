@@ -100,6 +100,7 @@ from chaosmission.chaos import DEFAULT_K, TWO_PI, AffineMap
 from chaosmission.decomposition import Decomposition, Rect, distances_to, rect_bounds
 from chaosmission.flight_model import FlightModel
 from chaosmission.grid import Grid
+from chaosmission.reach import REACH_SLACK_M
 from chaosmission.routing import INSET_M, free_legs
 from chaosmission.swath import capsule_cells, capsule_spans
 
@@ -403,7 +404,8 @@ class GuidedPolicy:
                  accept_share: float = ACCEPT_SHARE,
                  flight_model: FlightModel | None = None,
                  lap_min_swaths: float = LAP_MIN_SWATHS,
-                 edge_candidates: int = EDGE_CANDIDATES, corridor_laps: bool = False) -> None:
+                 edge_candidates: int = EDGE_CANDIDATES, corridor_laps: bool = False,
+                 target: Grid | None = None) -> None:
         if candidates < 1:
             raise ValueError(f"candidates must be at least 1, got {candidates}")
         if not 0 <= edge_candidates <= candidates:
@@ -412,7 +414,18 @@ class GuidedPolicy:
         if not 0.0 < accept_share <= 1.0:
             raise ValueError(f"accept_share must be in (0, 1], got {accept_share}")
         self.margin = swath_m / 2.0
-        self.raster = CoverageRaster(grid, swath_m / 2.0)
+        # With a target (the cells the camera can reach, chaosmission.reach: a grid on the
+        # same cell lattice, spanning the fence), coverage counts its cells, the strip
+        # between the flyable area's edge and R's edge included, and a sub-region's sides
+        # that border blocked cells are flown on (routing.INSET_M inside), not half a
+        # swath inside: that strip is seen only from there.
+        self._band = target is not None
+        target = grid if target is None else target
+        self.raster = CoverageRaster(target, swath_m / 2.0)
+        self._plan_offset = (round((grid.origin_u - target.origin_u) / grid.resolution_m),
+                             round((grid.origin_v - target.origin_v) / grid.resolution_m))
+        self._window_pad = math.ceil(self.margin / grid.resolution_m) if self._band else 0
+        self._blocked_offset = INSET_M if self._band else self.margin
         self.orbits = KeyedOrbits(key, candidates, k)
         self._guess_rng = self.orbits.generator()
         self.min_leg = swath_m
@@ -467,7 +480,7 @@ class GuidedPolicy:
         points = np.empty((len(states), 2))
         for k, rect in enumerate(rects):
             mine = block == k
-            affine = AffineMap.onto(interior(rect, draw.margin))
+            affine = AffineMap.onto(interior(rect, self._place_offsets(rect, draw.margin)))
             points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
             if draw.snap:
                 points[mine] = self._snap(rect, start, points[mine])
@@ -477,6 +490,16 @@ class GuidedPolicy:
             points[on_edge] = self._on_border(draw.rect, raw[on_edge, 0], states[on_edge, 0],
                                               position[on_edge] == 0)
         return points
+
+    def _place_offsets(self, rect: Rect, margin: float
+                       ) -> float | tuple[float, float, float, float]:
+        """How far inside each side of ``rect`` candidates drawn with ``margin`` lie:
+        ``margin``, but with a target a coverage draw's candidates go up to the sides
+        that border blocked cells (``INSET_M`` inside), whose far strip only a leg along
+        them sees."""
+        if not self._band or margin != self.margin:
+            return margin
+        return tuple(INSET_M if o > 0 else margin for o in self._lap_offsets(rect))
 
     def _blocks(self, draw: Draw, n: int) -> np.ndarray:
         """The index in ``draw.targets`` (0 without targets) of each of ``n`` candidates:
@@ -515,14 +538,24 @@ class GuidedPolicy:
     def _snap(self, rect: Rect, start: Point, points: np.ndarray) -> np.ndarray:
         """Each point whose leg from ``start`` covers no new cell moved to the uncovered
         cell centre of ``rect`` nearest to it; the others as they are."""
-        j, i = np.nonzero(self._cells(rect))
+        cells = self._cells(rect)
+        if self._band:
+            cells = cells & self._reach(rect)
+        j, i = np.nonzero(cells)
         if not len(i) or not len(points):
             return points
         idle = self.raster.gains(start, points) == 0
         if not idle.any():
             return points
-        r = self.raster.grid.resolution_m
-        centres = np.column_stack([rect.u0 + (i + 0.5) * r, rect.v0 + (j + 0.5) * r])
+        g = self.raster.grid
+        i0, _, j0, _ = self._window(rect)
+        r = g.resolution_m
+        centres = np.column_stack([g.origin_u + (i0 + i + 0.5) * r,
+                                   g.origin_v + (j0 + j + 0.5) * r])
+        if self._band:  # a cell beyond the sides is seen from the nearest point inside
+            t = interior(rect, INSET_M)
+            centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
+                                       np.clip(centres[:, 1], t.v0, t.v1)])
         moved = points[idle]
         nearest = np.argmin(np.hypot(centres[None, :, 0] - moved[:, None, 0],
                                      centres[None, :, 1] - moved[:, None, 1]), axis=1)
@@ -653,10 +686,12 @@ class GuidedPolicy:
         cells: a lap on that side also sweeps the neighbour's edge strip.
         """
         i0, i1, j0, j1 = self._span(rect)
+        i0, i1 = i0 - self._plan_offset[0], i1 - self._plan_offset[0]
+        j0, j1 = j0 - self._plan_offset[1], j1 - self._plan_offset[1]
         free = self._free_padded
         sides = (free[j0 + 1:j1 + 1, i0], free[j0, i0 + 1:i1 + 1],
                  free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
-        return tuple(0.0 if side.mean() >= 0.5 else self.margin for side in sides)
+        return tuple(0.0 if side.mean() >= 0.5 else self._blocked_offset for side in sides)
 
     def _lap_rect(self, rect: Rect) -> Rect:
         """Where a lap of ``rect`` runs (see ``_lap_offsets``), at least ``INSET_M`` inside
@@ -724,9 +759,20 @@ class GuidedPolicy:
         j0, j1 = (round((v - g.origin_v) / g.resolution_m) for v in (rect.v0, rect.v1))
         return i0, i1, j0, j1
 
-    def _cells(self, rect: Rect) -> np.ndarray:
-        """The uncovered-cell mask of a sub-region's rectangle (a live view)."""
+    def _window(self, rect: Rect) -> tuple[int, int, int, int]:
+        """The target cells [i0, i1) x [j0, j1) a sub-region's waypoints may cover: its
+        rectangle's, and with a target the cells within half a swath around it."""
         i0, i1, j0, j1 = self._span(rect)
+        pad = self._window_pad
+        if not pad:
+            return i0, i1, j0, j1
+        rows, cols = self.raster.uncovered.shape
+        return max(i0 - pad, 0), min(i1 + pad, cols), max(j0 - pad, 0), min(j1 + pad, rows)
+
+    def _cells(self, rect: Rect) -> np.ndarray:
+        """The uncovered-cell mask of a sub-region's window (a live view, see
+        ``_window``)."""
+        i0, i1, j0, j1 = self._window(rect)
         return self.raster.uncovered[j0:j1, i0:i1]
 
     def _reach(self, rect: Rect) -> np.ndarray:
@@ -735,13 +781,19 @@ class GuidedPolicy:
         """
         if rect not in self._reach_cache:
             g = self.raster.grid
-            lap = interior(rect, self._lap_offsets(rect))
-            shape = self._cells(rect).shape
-            u = rect.u0 + (np.arange(shape[1]) + 0.5) * g.resolution_m
-            v = rect.v0 + (np.arange(shape[0]) + 0.5) * g.resolution_m
+            i0, i1, j0, j1 = self._window(rect)
+            if self._band:  # the window's target cells a point of the sub-region sees
+                lap, radius = interior(rect, INSET_M), self.margin - REACH_SLACK_M / 5
+            else:
+                lap, radius = interior(rect, self._lap_offsets(rect)), self.margin
+            u = g.origin_u + (np.arange(i0, i1) + 0.5) * g.resolution_m
+            v = g.origin_v + (np.arange(j0, j1) + 0.5) * g.resolution_m
             du = np.maximum(np.maximum(lap.u0 - u, u - lap.u1), 0.0)
             dv = np.maximum(np.maximum(lap.v0 - v, v - lap.v1), 0.0)
-            self._reach_cache[rect] = np.hypot(dv[:, None], du[None, :]) <= self.margin
+            reach = np.hypot(dv[:, None], du[None, :]) <= radius
+            if self._band:
+                reach &= self.raster.grid.free[j0:j1, i0:i1]
+            self._reach_cache[rect] = reach
         return self._reach_cache[rect]
 
     def step(self, rect: Rect, point: Point) -> Point:
@@ -813,9 +865,13 @@ class GuidedPolicy:
 
     def unfinished(self, decomposition: Decomposition) -> list[int]:
         """Sub-regions that still hold uncovered free cells."""
+        if self._band:
+            return [r.id for r in decomposition.subregions if self.has_gaps(r.rect)]
         labels = decomposition.labels[self.raster.uncovered]
         return np.unique(labels[labels >= 0]).tolist()
 
     def has_gaps(self, rect: Rect) -> bool:
         """Whether ``rect`` still holds uncovered free cells."""
+        if self._band:
+            return bool((self._cells(rect) & self._reach(rect)).any())
         return bool(self._cells(rect).any())

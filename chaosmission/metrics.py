@@ -157,16 +157,21 @@ def cumulative_time(uv: np.ndarray, model: FlightModel) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(model.leg_times(uv))])
 
 
-def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) -> Metrics:
-    """All metrics of a coverage path (``model`` turns legs into flight time)."""
+def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel,
+            target: Grid | None = None) -> Metrics:
+    """All metrics of a coverage path (``model`` turns legs into flight time). Coverage
+    and the surveillance figures count the free cells of ``target`` (the cells the camera
+    can reach, chaosmission.reach; default ``grid``'s own), the visit counts and the
+    lawnmower ratio ``grid``'s."""
     if not swath_m > 0:
         raise ValueError(f"swath_m must be positive, got {swath_m}")
     uv = path.uv
     legs = leg_lengths(uv)
     length = float(legs.sum())
     in_transition = path.kind[1:] == TRANSITION
-    free_cells = int(grid.free.sum())
-    passes = swath_passes(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)
+    seen = grid if target is None else target
+    free_cells = int(seen.free.sum())
+    passes = swath_passes(seen, uv, swath_m, cumulative_time(uv, model) / 60.0)
     covered = int((passes.first >= 0).sum())
     visits = visit_counts(grid, uv, swath_m)
     mean = visits.mean() if len(visits) else 0.0
@@ -182,7 +187,7 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) 
         max_transition_steps=path.max_transition_steps,
         transition_share=float(legs[in_transition].sum() / length) if length else 0.0,
         completion_length_m=float(legs[path.kind[1:] == COMPLETION].sum()),
-        surveillance=_surveillance(grid, uv, passes),
+        surveillance=_surveillance(seen, uv, passes),
     )
 
 

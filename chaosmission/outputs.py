@@ -101,6 +101,12 @@ def report(plan: Plan) -> dict:
         "unreachable_pieces": plan.unreachable_pieces,
         "swath_m": m.swath_m,
         "coverage_fraction": m.coverage_fraction,
+        "reach": None if plan.reach is None else {
+            "field_area_m2": plan.reach.field_area_m2,
+            "reach_area_m2": plan.reach.reach_area_m2,
+            "inside_margins_area_m2": plan.reach.inside_area_m2,
+            "reach_share_of_field": plan.reach.reach_share,
+        },
         "lawnmower_ratio": m.lawnmower_ratio,
         "evenness_cv": m.evenness_cv,
         "method": s.method,

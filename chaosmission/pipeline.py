@@ -43,6 +43,7 @@ from chaosmission.predictability import (
     pooled_score,
 )
 from chaosmission.projection import LocalField, project_field
+from chaosmission.reach import Reach, field_reach
 from chaosmission.safety import GateResult, check_path
 
 T = TypeVar("T")
@@ -56,6 +57,9 @@ DEFAULT_FENCE_MARGIN_M = 5.0
 DEFAULT_NOFLY_MARGIN_M = 10.0
 DEFAULT_RESOLUTION_M = 1.0
 DEFAULT_N1 = 420
+# The command's default guided plan is one complete pass: it flies until this share of what
+# the camera can reach (R, chaosmission.reach) is seen, then goes home.
+PASS_COVERAGE = 0.99
 # With --until-coverage the loops run until the goal, or until every sub-region is
 # finished; the completion phase then fills what is left.
 MAX_LOOPS = 100_000
@@ -176,6 +180,14 @@ class Plan:
     #: The plan's own score against the observer of :mod:`chaosmission.predictability`
     #: (guided plans, unless ``settings.score_predictability`` is off).
     predictability: Predictability | None = None
+    #: The free field, what the camera can reach (R) and the field inside the margins
+    #: (:mod:`chaosmission.reach`): coverage figures count R.
+    reach: Reach | None = None
+
+    @property
+    def coverage_grid(self) -> Grid:
+        """The grid whose free cells coverage counts: R, or the flyable cells."""
+        return self.grid if self.reach is None else self.reach.grid
 
     def check(self, points_xy: np.ndarray, describe=None) -> GateResult:
         """The safety gate for any polyline of this plan (local metres): see :func:`gate`."""
@@ -237,6 +249,8 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         local, settings.resolution_m, settings.fence_clearance_m, settings.nofly_clearance_m,
         settings.grid_angle)))
     grid = kept.grid
+    seen = _timed(timings, "reach", lambda: field_reach(
+        local, grid, settings.swath_m, settings.fence_margin_m, settings.nofly_margin_m))
     parts = _timed(timings, "decompose", lambda: decompose(
         grid, min_side_m=settings.swath_m, method=settings.decomposition, parallel=parallel))
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
@@ -244,7 +258,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     start = _start_point(parts, local, settings, rng)
     record = Record(parts, sample=REPORT_SAMPLE) if (
         settings.method == "guided" and settings.score_predictability) else None
-    policy = _policy(settings, grid, seed, record)
+    policy = _policy(settings, grid, seed, record, seen.grid)
     until = settings.until_coverage
     path = _timed(timings, "cover", lambda: cover(
         parts, start, settings.n1, settings.loops if until is None else MAX_LOOPS,
@@ -263,11 +277,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local,
                                                               original_local))
         metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
-                                                             settings.flight_model))
+                                                             settings.flight_model, seen.grid))
         lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
         plan = Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                     checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces,
-                    None)
+                    None, seen)
         if on_path is not None:
             on_path(plan)
         if score is None:
@@ -290,8 +304,8 @@ def _scored(timings: dict[str, float], score: Callable[[], Predictability],
     return value
 
 
-def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None
-            ) -> CoveragePolicy:
+def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None,
+            target: Grid | None = None) -> CoveragePolicy:
     """The settings' policy; with a ``record``, watched by the observer while it plans."""
     if settings.method == "paper":
         if settings.until_coverage is not None or settings.complete:
@@ -309,7 +323,7 @@ def _policy(settings: PlanSettings, grid: Grid, seed: int, record: Record | None
                "edge_candidates": settings.edge_candidates,
                "corridor_laps": settings.corridor_laps,
                "flight_model": settings.flight_model if settings.choose_by == "seconds"
-               else None}
+               else None, "target": target}
     if record is None:
         return GuidedPolicy(*arguments, **options)
     return ObservedGuided(record, *arguments, **options)

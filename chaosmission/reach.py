@@ -28,12 +28,13 @@ import shapely
 from shapely.geometry.base import BaseGeometry
 
 from chaosmission.arrays import ranges
-from chaosmission.grid import Grid, free_region
+from chaosmission.grid import Grid, free_region, row_runs
 from chaosmission.projection import LocalField
 
-# The flyable area is grown by half a swath with this many segments per quarter circle:
-# a chord of the 5 m arc of a 10 m swath then lies within 1 cm of it.
-REACH_QUAD_SEGMENTS = 32
+# R is the cells within half a swath less this of the flyable cells: the planner's
+# waypoints keep routing.INSET_M inside a sub-region's sides, so that every cell of R is
+# within half a swath of a point it can fly to (and a leg there covers it).
+REACH_SLACK_M = 0.1
 
 
 def to_grid_frame(geometry: BaseGeometry, angle_deg: float) -> BaseGeometry:
@@ -128,9 +129,9 @@ def field_reach(local: LocalField, plan_grid: Grid, swath_m: float, fence_margin
     """W, R and W inside the margins of a field whose flyable area is ``plan_grid``'s
     free region, on a grid with ``plan_grid``'s angle and cell lattice spanning the fence.
 
-    R is computed from the flyable cells the planner may use (``plan_grid.free``, which
-    leaves out the pockets the margins cut off): the free region's parts those cells lie
-    in, grown by half a swath."""
+    The flyable area is the planner's: the plan grid's free cells (the exact free region
+    rasterized as an inner approximation, without the pockets the margins cut off), so
+    that every cell of R can be seen from a point the planner can fly to."""
     angle, r = plan_grid.angle_deg, plan_grid.resolution_m
     fence = to_grid_frame(local.geofence, angle)
     umin, vmin, umax, vmax = fence.bounds
@@ -146,11 +147,35 @@ def field_reach(local: LocalField, plan_grid: Grid, swath_m: float, fence_margin
     field = centres_in(field_region, origin_u, origin_v, r, shape)
     inside_region = to_grid_frame(free_region(local, fence_margin_m, nofly_margin_m), angle)
     inside = centres_in(inside_region, origin_u, origin_v, r, shape) & field
-    flyable = _used_parts(plan_grid)
-    grown = shapely.buffer(flyable, swath_m / 2.0, quad_segs=REACH_QUAD_SEGMENTS)
-    reach = centres_in(grown, origin_u, origin_v, r, shape) & field
+    reach = cells_within(plan_grid.free, (-j0, -i0), shape, r,
+                         swath_m / 2.0 - REACH_SLACK_M) & field
     grid = Grid(angle, origin_u, origin_v, r, reach, field_region)
     return Reach(grid, field, inside)
+
+
+def cells_within(free: np.ndarray, offset: tuple[int, int], shape: tuple[int, int],
+                 resolution: float, radius: float) -> np.ndarray:
+    """(rows, columns) mask of the cells of a lattice of ``shape`` whose centre lies within
+    ``radius`` of a cell of ``free`` (a mask of the same lattice, its cell (0, 0) at cell
+    ``offset`` (row, column) of this one): each row run of ``free`` grown, row by row, by
+    the half-width of the disc at that row's distance from the run."""
+    rows, cols = shape
+    run_row, start, end = row_runs(free)
+    reach = math.floor(radius / resolution + 0.5)
+    d = np.arange(-reach, reach + 1)
+    gap = np.maximum(np.abs(d) - 0.5, 0.0) * resolution
+    keep = gap <= radius
+    d, half = d[keep], np.sqrt(np.maximum(radius**2 - gap[keep]**2, 0.0)) / resolution
+    row = (run_row[:, None] + offset[0] + d[None, :]).ravel()
+    first = np.ceil((start[:, None] + offset[1]) - 0.5 - half[None, :]).ravel()
+    last = np.floor((end[:, None] + offset[1]) - 0.5 + half[None, :]).ravel() + 1
+    first = np.clip(first, 0, cols).astype(np.int64)
+    last = np.clip(last, 0, cols).astype(np.int64)
+    good = (row >= 0) & (row < rows) & (last > first)
+    marks = np.zeros((rows, cols + 1), dtype=np.int32)
+    np.add.at(marks, (row[good], first[good]), 1)
+    np.add.at(marks, (row[good], last[good]), -1)
+    return np.cumsum(marks[:, :cols], axis=1) > 0
 
 
 def _used_parts(plan_grid: Grid) -> BaseGeometry:

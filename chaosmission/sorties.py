@@ -117,6 +117,9 @@ class Patrol:
     home_source: str
     stopped_by: str
     path_waypoints: int
+    #: Shares of R, of the free field W and of W inside the margins that the sorties'
+    #: tracks cover (:meth:`chaosmission.reach.Reach.shares`), when the plan has a reach.
+    coverage_shares: tuple[float, float, float] | None = None
 
     @property
     def total_length_m(self) -> float:
@@ -174,9 +177,10 @@ class _Splitter:
         self.path_time = cumulative_time(uv, self.model)
         self.fixed_items = count_items(0, settings)
         self._legs: dict[int, list[Point]] = {}
-        self.covered = np.zeros(plan.grid.shape, dtype=bool)
+        self.seen = plan.coverage_grid
+        self.covered = np.zeros(self.seen.shape, dtype=bool)
         self.covered_cells = 0
-        self.free_cells = int(plan.grid.free.sum())
+        self.free_cells = int(self.seen.free.sum())
 
     def leg_home(self, index: int) -> list[Point]:
         """The safe leg from path point ``index`` to home, without the point, with home."""
@@ -200,8 +204,9 @@ class _Splitter:
             sorties.append(sortie)
             flown_m += sortie.length_m
             start = last + 1
+        shares = None if self.plan.reach is None else self.plan.reach.shares(self.covered)
         return Patrol(tuple(sorties), tuple(self.plan.grid.to_local(*self.home)),
-                      self.home_source, stopped_by, len(self.uv))
+                      self.home_source, stopped_by, len(self.uv), shares)
 
     def _budget_left(self, flown_m: float) -> float:
         if self.limits.budget_km is None:
@@ -339,9 +344,10 @@ class _Splitter:
         return self.plan.check(xy, describe)
 
     def _cover(self, uv: np.ndarray) -> tuple[float, float]:
-        """Fractions of the free cells this sortie newly covers, and covered after it."""
+        """Fractions of the cells coverage counts (R, see :mod:`chaosmission.reach`) this
+        sortie newly covers, and covered after it."""
         before = self.covered_cells
-        self.covered_cells += mark_covered(self.covered, self.plan.grid, uv,
+        self.covered_cells += mark_covered(self.covered, self.seen, uv,
                                            self.plan.settings.swath_m)
         return ((self.covered_cells - before) / self.free_cells,
                 self.covered_cells / self.free_cells)

@@ -42,6 +42,7 @@ from chaosmission.metrics import flown_coverage
 from chaosmission.pipeline import Plan
 from chaosmission.preflight import bundle_time, mission_facts
 from chaosmission.projection import LocalFrame, project_field
+from chaosmission.reach import field_reach
 from chaosmission.safety import bundle_fence_shapes
 
 if TYPE_CHECKING:  # mavsdk is loaded only when a flight starts
@@ -211,21 +212,24 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
                           LocalFrame(lon0, lat0))
     allowance = _number(report.get("tracking_allowance_m", 0.0))
+    fence_margin, nofly_margin = _number(report["fence_margin_m"]), _number(
+        report["nofly_margin_m"])
+    swath = _number(report["swath_m"], positive=True)
     grid = reachable(rasterize(local, _number(report["resolution_m"], positive=True),
-                               _number(report["fence_margin_m"]) + allowance,
-                               _number(report["nofly_margin_m"]) + allowance,
+                               fence_margin + allowance, nofly_margin + allowance,
                                _number(report["grid_angle_deg"]))).grid
     lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
+    if report.get("reach") is not None:  # coverage counts what the camera can reach
+        grid = field_reach(local, grid, swath, fence_margin, nofly_margin).grid
     source = "" if lost == 0 else (
         f" (measured on cells rebuilt from the sortie's fence, which hold {abs(lost):.0f} m2 "
         f"{'less' if lost > 0 else 'more'} free area than the plan's)")
-    return CoverageBasis(grid, local.frame, _number(report["swath_m"], positive=True),
-                         planned, of_sortie, source)
+    return CoverageBasis(grid, local.frame, swath, planned, of_sortie, source)
 
 
 def _plan_basis(plan: Plan, planned: float, of_sortie: str = "") -> CoverageBasis:
     """The cells of a plan this run made itself."""
-    return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
+    return CoverageBasis(plan.coverage_grid, plan.local.frame, plan.settings.swath_m, planned,
                          of_sortie)
 
 

@@ -18,6 +18,7 @@ from chaosmission.pipeline import (
     DEFAULT_N1,
     DEFAULT_NOFLY_MARGIN_M,
     DEFAULT_RESOLUTION_M,
+    PASS_COVERAGE,
     STEALTH,
     Plan,
     PlanSettings,
@@ -87,11 +88,12 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                         f"coverage per metre for room to steer (bench/predictability.py "
                         f"prints the trade-off)")
     g.add_argument("--until-coverage", type=float, default=None, metavar="F",
-                   help="guided: fly loops until this share of the free cells is covered "
-                        "(0-1], then complete it; replaces --loops")
+                   help="guided: fly until this share (0-1] of what the camera can reach is "
+                        "seen, then go home; replaces --loops (default with one loop: "
+                        f"{PASS_COVERAGE:g}, one complete pass)")
     g.add_argument("--complete", action="store_true",
-                   help="guided: finish with a completion phase that covers every free cell "
-                        "(in the last pass, with --loops)")
+                   help="guided: finish with a completion phase that sees every cell the "
+                        "camera can reach (in the last pass, with --loops)")
     g.add_argument("--stealth", choices=list(STEALTH), default="default",
                    help="guided: low laps every sub-region with room for it and every long "
                         "corridor (least path for coverage, but the laps' corners can be "
@@ -141,6 +143,9 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
     until = getattr(args, "until_coverage", None)
     if until is not None and not 0 < until <= 1:
         raise UsageError(f"--until-coverage must be in (0, 1], got {until}")
+    if (until is None and not getattr(args, "complete", False) and args.loops == 1
+            and getattr(args, "method", "guided") == "guided"):
+        until = PASS_COVERAGE
     if getattr(args, "candidates", DEFAULT_CANDIDATES) < 1:
         raise UsageError("--candidates must be at least 1")
     share = getattr(args, "accept_share", ACCEPT_SHARE)
@@ -211,6 +216,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
           f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
           f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    if plan.reach is not None:
+        print(f"coverage counts what the camera can reach from the flyable area: "
+              f"{plan.reach.reach_area_m2:.0f} m2, {plan.reach.reach_share:.1%} of the "
+              f"{plan.reach.field_area_m2:.0f} m2 free field (fence minus no-fly zones)")
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")

@@ -71,6 +71,7 @@ def folder_summary(folder: Path) -> dict[str, Any]:
         "path": {key: report.get(key) for key in (
             "waypoints", "path_length_m", "coverage_fraction", "swath_m", "free_area_m2")},
         "fence_fit": report.get("fence_fit"),
+        "reach": report.get("reach"),
         "mission": report.get("mission"),
         "patrol": report.get("patrol"),
         "sorties": report.get("sorties", []),
@@ -130,6 +131,16 @@ def folder_text(summary: dict[str, Any]) -> str:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
                      f"{_percent(path['coverage_fraction'])} at a {path['swath_m']:g} m swath")
+    reach = summary.get("reach")
+    if reach:
+        lines.append(f"  coverage counts what the camera can reach (R): "
+                     f"{reach['reach_area_m2']:.0f} m2, {_percent(reach['reach_share_of_field'])}"
+                     f" of the {reach['field_area_m2']:.0f} m2 free field")
+    flown = (patrol or {}).get("coverage")
+    if flown:
+        lines.append(f"  the sorties' tracks see {_percent(flown['of_reach'])} of R, "
+                     f"{_percent(flown['of_field'])} of the free field, "
+                     f"{_percent(flown['of_field_inside_margins'])} of it inside the margins")
     score = summary.get("predictability")
     if score:
         lines.append("  " + predictability_text(score))
