@@ -129,7 +129,8 @@ def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES,
                  if min(r.rect.width, r.rect.height) >= case.swath_m]
         policy = ObservedGuided(record, grid, case.swath_m, key_from_seed(seed + 2**64),
                                 candidates, until_coverage=0.995,
-                                flight_model=base.settings.flight_model, **options)
+                                flight_model=base.settings.flight_model,
+                                target=base.reach.grid, **options)
         path = cover(parts, start, 420, 100_000, "cw", rng, policy, complete=True,
                      targets=roomy or None)
     seconds = base.settings.flight_model.leg_times(path.uv)

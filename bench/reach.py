@@ -52,6 +52,7 @@ from chaosmission.grid import rasterize, reachable  # noqa: E402
 from chaosmission.metrics import first_cover_leg  # noqa: E402
 from chaosmission.mission import MissionSettings  # noqa: E402
 from chaosmission.pipeline import (  # noqa: E402
+    PASS_COVERAGE,
     STEALTH,
     Plan,
     PlanSettings,
@@ -273,7 +274,9 @@ def random_fields(seed: int) -> Case:
     return replace(case, field=replace(local, home=(float(x[k]), float(y[k]))))
 
 
-VARIANTS = {"default": {}, "complete": {"complete": True}}
+# The command's default guided plan (one complete pass, until PASS_COVERAGE of R) and
+# --complete.
+VARIANTS = {"default": {"until_coverage": PASS_COVERAGE}, "complete": {"complete": True}}
 
 
 def variant(text: str) -> tuple[str, dict]:

@@ -450,6 +450,7 @@ class GuidedPolicy:
         self._free_region = grid.free_region
         shapely.prepare(self._free_region)
         self._reach_cache: dict[Rect, np.ndarray] = {}
+        self._offsets_cache: dict[Rect, tuple[float, float, float, float]] = {}
         self._lapped: set[Rect] = set()
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
@@ -499,7 +500,7 @@ class GuidedPolicy:
         them sees."""
         if not self._band or margin != self.margin:
             return margin
-        return tuple(INSET_M if o > 0 else margin for o in self._lap_offsets(rect))
+        return tuple(o if o > 0 else margin for o in self._lap_offsets(rect))
 
     def _blocks(self, draw: Draw, n: int) -> np.ndarray:
         """The index in ``draw.targets`` (0 without targets) of each of ``n`` candidates:
@@ -683,15 +684,34 @@ class GuidedPolicy:
 
     def _lap_offsets(self, rect: Rect) -> tuple[float, float, float, float]:
         """Half a swath inside a side that borders blocked cells, 0 on a side between free
-        cells: a lap on that side also sweeps the neighbour's edge strip.
+        cells: a lap on that side also sweeps the neighbour's edge strip. With a target,
+        a blocked side's offset is half a swath less how far the target's cells reach
+        beyond it (at least ``INSET_M``): on the side when the strip beyond is to be seen
+        (the margins are wider than half a swath), half a swath inside when nothing
+        beyond is (no margins).
         """
-        i0, i1, j0, j1 = self._span(rect)
-        i0, i1 = i0 - self._plan_offset[0], i1 - self._plan_offset[0]
-        j0, j1 = j0 - self._plan_offset[1], j1 - self._plan_offset[1]
+        if rect in self._offsets_cache:
+            return self._offsets_cache[rect]
+        t0, t1, u0, u1 = self._span(rect)
+        i0, i1 = t0 - self._plan_offset[0], t1 - self._plan_offset[0]
+        j0, j1 = u0 - self._plan_offset[1], u1 - self._plan_offset[1]
         free = self._free_padded
         sides = (free[j0 + 1:j1 + 1, i0], free[j0, i0 + 1:i1 + 1],
                  free[j0 + 1:j1 + 1, i1 + 1], free[j1 + 1, i0 + 1:i1 + 1])
-        return tuple(0.0 if side.mean() >= 0.5 else self._blocked_offset for side in sides)
+        offsets = [0.0 if side.mean() >= 0.5 else self._blocked_offset for side in sides]
+        if self._band:
+            seen, pad = self.raster.grid.free, self._window_pad
+            rows, cols = seen.shape
+            beyond = (seen[u0:u1, max(t0 - pad, 0):t0].sum(axis=1),
+                      seen[max(u0 - pad, 0):u0, t0:t1].sum(axis=0),
+                      seen[u0:u1, t1:min(t1 + pad, cols)].sum(axis=1),
+                      seen[u1:min(u1 + pad, rows), t0:t1].sum(axis=0))
+            r = self.raster.grid.resolution_m
+            offsets = [o if o == 0.0 else max(INSET_M, self.margin - float(
+                np.mean(b) if len(b) else 0.0) * r) for o, b in zip(offsets, beyond,
+                                                                    strict=True)]
+        self._offsets_cache[rect] = tuple(offsets)
+        return self._offsets_cache[rect]
 
     def _lap_rect(self, rect: Rect) -> Rect:
         """Where a lap of ``rect`` runs (see ``_lap_offsets``), at least ``INSET_M`` inside

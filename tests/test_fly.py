@@ -85,7 +85,8 @@ def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
     sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5")
     report = json.loads((sortie.path.parent / "report.json").read_text())
     basis = coverage_basis(sortie)
-    assert basis.grid.free_area_m2 == report["free_area_m2"]  # the farm's cells come back exactly
+    # the farm's cells the camera can reach come back exactly
+    assert basis.grid.free_area_m2 == report["reach"]["reach_area_m2"]
     count = len(report["sorties"])
     assert count > 1
     line = coverage_line(replace(sortie, count=count), _planned_track(sortie))
