@@ -123,7 +123,8 @@ def test_coverage_after_the_last_sortie_is_that_of_the_whole_flown_path():
     plan = plan_field("missions/farm.geojson", PlanSettings(seed=8))
     patrol = plan_sorties(plan)
     flown = np.vstack([s.uv for s in patrol.sorties])
-    exact = covered_cells(plan.grid, flown, plan.settings.swath_m).sum() / plan.grid.free.sum()
+    seen = plan.coverage_grid  # R: what the camera can reach
+    exact = covered_cells(seen, flown, plan.settings.swath_m).sum() / seen.free.sum()
     assert patrol.coverage_after[-1] == pytest.approx(exact, abs=1e-4)
     added = sum(s.coverage_added for s in patrol.sorties)
     assert added == pytest.approx(patrol.coverage_after[-1])
