@@ -58,8 +58,9 @@ DEFAULT_NOFLY_MARGIN_M = 10.0
 DEFAULT_RESOLUTION_M = 1.0
 DEFAULT_N1 = 420
 # The command's default guided plan is one complete pass: it flies until this share of what
-# the camera can reach (R, chaosmission.reach) is seen, then goes home.
-PASS_COVERAGE = 0.99
+# the camera can reach (R, chaosmission.reach) is seen, then goes home (the sorties leave
+# out the leg between two of them, so the tracks see a little less than the path).
+PASS_COVERAGE = 0.995
 # With --until-coverage the loops run until the goal, or until every sub-region is
 # finished; the completion phase then fills what is left.
 MAX_LOOPS = 100_000
