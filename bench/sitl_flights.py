@@ -4,8 +4,10 @@ For every sortie of each field and firmware: plan it (``chaosmission plan``, see
 start a fresh simulator at the field's home, upload it through the CLI (parameter check
 with --set-params, read-back), fly it (chaosmission.vehicle.flight) and measure from the vehicle's
 own reports: flown time from arming to disarming against the flight model's estimate, the
-track's closest approach to the fence and the no-fly zones against the margins, and its
-largest distance from the planned line (the excursion the tracking allowance covers).
+track's closest approach to the fence and the no-fly zones against the margins, its
+largest distance from the planned line (the excursion the tracking allowance covers), and the
+share of what the camera can reach (R) seen from the reported positions of the sorties flown
+so far, against the plan's coverage after that sortie.
 
     python bench/sitl_flights.py                       # farm and lshape, both firmwares
     python bench/sitl_flights.py --field farm --firmware px4 --sorties 1
@@ -38,6 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from common import REPO, write_csv  # noqa: E402
 
 import chaosmission.planning.flight_model as fm  # noqa: E402
+from chaosmission.cli.fly import coverage_basis  # noqa: E402
 from chaosmission.cli.main import main as cli  # noqa: E402
 from chaosmission.core.items import MAV, MissionBundle  # noqa: E402
 from chaosmission.field.fence import fence_items, rally_items  # noqa: E402
@@ -46,9 +49,11 @@ from chaosmission.mission.build import MissionSettings, build_mission  # noqa: E
 from chaosmission.mission.preflight import bundle_time, mission_facts  # noqa: E402
 from chaosmission.mission.qgc_plan import read_plan, write_plan  # noqa: E402
 from chaosmission.mission.sortie_geojson import sortie_path  # noqa: E402
+from chaosmission.planning.metrics import flown_cells  # noqa: E402
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie  # noqa: E402
 from chaosmission.vehicle.link import LinkSettings  # noqa: E402
 from chaosmission.vehicle.session import open_vehicle  # noqa: E402
+from chaosmission.vehicle.sortie import Sortie  # noqa: E402
 from tests.sitl import HAVE_ARDUPILOT, HAVE_PX4, simulator  # noqa: E402
 
 OUT = REPO / "bench" / "out"
@@ -106,12 +111,16 @@ def measure(field: str, firmware: str, sorties: int | None, speedup: float) -> l
     if code != 0:
         raise RuntimeError(log)
     report = json.loads((folder / "report.json").read_text())
-    rows = []
+    rows: list[dict] = []
+    seen = None
     for entry in report["sorties"][:sorties]:
         plan = folder / f"{entry['file']}.plan"
         bundle = read_plan(plan)
         record = upload_and_fly(plan, speedup)
         fence, nofly = record.clearances_m(bundle)
+        basis = coverage_basis(Sortie(plan, entry["sortie"], len(report["sorties"]), bundle))
+        flown = flown_cells(basis.grid, basis.frame, basis.swath_m, record.lon, record.lat)
+        seen = flown if seen is None else seen | flown
         row = {"field": field, "firmware": firmware, "sortie": entry["sortie"],
                "waypoints": entry["waypoints"], "length_km": entry["length_m"] / 1000,
                "estimate_min": entry["flight_time_s"] / 60, "flown_min": record.flown_s / 60,
@@ -119,7 +128,9 @@ def measure(field: str, firmware: str, sorties: int | None, speedup: float) -> l
                "fence_clearance_m": fence, "fence_margin_m": report["fence_margin_m"],
                "nofly_clearance_m": nofly, "nofly_margin_m": report["nofly_margin_m"],
                "max_excursion_m": excursion_m(bundle, record),
-               "tracking_allowance_m": report["tracking_allowance_m"]}
+               "tracking_allowance_m": report["tracking_allowance_m"],
+               "reach_seen_flown": float(seen.sum() / basis.grid.free.sum()),
+               "reach_seen_planned": entry["coverage_after"]}
         print("  ".join(f"{k} {v:.3f}" if isinstance(v, float) else f"{k} {v}"
                         for k, v in row.items()), flush=True)
         rows.append(row)
@@ -243,6 +254,13 @@ def main() -> None:
         ratios = [r["flown_over_estimate"] for r in rows if r["firmware"] == firmware]
         print(f"{firmware}: {len(ratios)} sorties, flown / estimate {min(ratios):.3f}-"
               f"{max(ratios):.3f}")
+    for field in args.field or FIELDS:
+        for firmware in firmwares:
+            last = [r for r in rows if r["field"] == field and r["firmware"] == firmware][-1]
+            flown, planned = last["reach_seen_flown"], last["reach_seen_planned"]
+            print(f"{field} {firmware}: after sortie {last['sortie']} the reported positions "
+                  f"saw {flown:.2%} of R, the plan {planned:.2%} "
+                  f"({100 * (flown - planned):+.2f} points)")
 
 
 if __name__ == "__main__":

@@ -50,6 +50,10 @@ def test_every_sortie_gets_its_plan_waypoints_and_geojson(farm_folder):
         track = read_sortie_geojson(farm_folder / f"{stem}.geojson")
         assert track.sortie == entry["sortie"]
         assert track.length_m == pytest.approx(entry["length_m"], abs=0.01)
+        properties = json.loads((farm_folder / f"{stem}.geojson").read_text())["features"][0][
+            "properties"]  # the sortie's coverage of R, as report.json gives it
+        assert (properties["coverage_added"], properties["coverage_after"]) == (
+            entry["coverage_added"], entry["coverage_after"])
         assert entry["flight_time_s"] <= 12 * 60
     assert report["mission_items"]["total"] == sum(s["items"] for s in sorties)
     assert report["patrol"]["coverage_after"] == [s["coverage_after"] for s in sorties]

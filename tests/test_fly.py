@@ -30,7 +30,8 @@ def test_demo_flight_stays_in_the_fence_and_covers_about_what_was_planned(
             "--out", str(tmp_path / "plan"), "--quiet"]  # fmt: skip
     assert main(argv) == 0  # a reported position outside the fence would exit 3
     flight, line = capsys.readouterr().out.strip().splitlines()[-2:]
-    match = re.search(r"coverage flown ([\d.]+)% .* vs planned ([\d.]+)%", line)
+    match = re.search(r"coverage flown: saw ([\d.]+)% of what the camera can reach \(planned "
+                      r"([\d.]+)%\); from \d+ reported positions at swath 10 m$", line)
     assert match, line
     flown, planned = (float(value) / 100 for value in match.groups())
     assert flown >= planned - 0.05, line
@@ -53,8 +54,8 @@ def test_demo_flies_a_plan_folder_and_reports_what_it_flew(
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "read back identical" in out
-    match = re.search(r"coverage flown ([\d.]+)% \(from \d+ reported positions\) vs planned "
-                      r"([\d.]+)%", out)
+    match = re.search(r"coverage flown: saw ([\d.]+)% of what the camera can reach \(planned "
+                      r"([\d.]+)%\); from \d+ reported positions", out)
     assert match, out
     flown, planned = (float(value) / 100 for value in match.groups())
     assert flown >= planned - 0.05, out
@@ -85,13 +86,16 @@ def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
     sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5")
     report = json.loads((sortie.path.parent / "report.json").read_text())
     basis = coverage_basis(sortie)
-    assert basis.grid.free_area_m2 == report["free_area_m2"]  # the farm's cells come back exactly
+    # the farm's cells the camera can reach come back exactly
+    assert basis.grid.free_area_m2 == report["reach"]["reach_area_m2"]
     count = len(report["sorties"])
     assert count > 1
     line = coverage_line(replace(sortie, count=count), _planned_track(sortie))
     planned = report["sorties"][0]["coverage_added"]
-    assert f"vs planned {planned:.1%} for sortie 1 of {count} at swath 10 m" in line
-    flown = float(re.search(r"coverage flown ([\d.]+)%", line).group(1)) / 100
+    assert line.startswith(f"coverage flown by sortie 1 of {count}: saw "), line
+    assert f"(planned {planned:.1%}); from " in line, line
+    assert line.endswith(" at swath 10 m"), line
+    flown = float(re.search(r"saw ([\d.]+)%", line).group(1)) / 100
     assert abs(flown - planned) < 0.02, line
 
 
@@ -140,6 +144,14 @@ def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(tmp_path:
     path = folder / "sortie-02.plan"
     sortie = Sortie(path, 1, 1, read_plan(path))  # as `fly DIR/sortie-02.plan` resolves it
     sorties = json.loads((folder / "report.json").read_text())["sorties"]
-    added = sorties[1]["coverage_added"]
-    assert f"vs planned {added:.1%} for sortie 2 of {len(sorties)} at swath 10 m" in (
-        coverage_line(sortie, _planned_track(sortie)))
+    added, after = sorties[1]["coverage_added"], sorties[1]["coverage_after"]
+    line = coverage_line(sortie, _planned_track(sortie))
+    assert line.startswith(f"coverage flown by sortie 2 of {len(sorties)}: saw "), line
+    match = re.search(r"added ([\d.]+)% \(planned ([\d.]+)%\), ([\d.]+)% seen after it with "
+                      r"the sorties before it as planned \(planned ([\d.]+)%\)", line)
+    assert match, line
+    got_added, planned_added, got_after, planned_after = (float(v) for v in match.groups())
+    assert (planned_added, planned_after) == (round(added * 100, 1), round(after * 100, 1))
+    got_added, got_after = got_added / 100, got_after / 100
+    # flying the planned track adds what the plan says, and leaves what it says after it
+    assert abs(got_added - added) < 0.01 and abs(got_after - after) < 0.01, line

@@ -19,20 +19,26 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from chaosmission.cli.options import add_link_options, add_mission_options, add_plan_options
 from chaosmission.cli.printing import sayer, summary_line, upload_with_bar
 from chaosmission.cli.target import Capacity, resolve_sortie, vehicle_link
 from chaosmission.core.errors import FlightFailed, PlanningError, SafetyViolation
 from chaosmission.core.items import MissionBundle
 from chaosmission.field.projection import LocalFrame, project_field
+from chaosmission.mission.exports import sortie_name
 from chaosmission.mission.preflight import bundle_time, mission_facts
+from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.mission.sortie_geojson import sortie_path
 from chaosmission.planning.grid import Grid, rasterize, reachable
-from chaosmission.planning.metrics import flown_coverage
+from chaosmission.planning.metrics import flown_cells
 from chaosmission.planning.pipeline import Plan
+from chaosmission.planning.reach import field_reach
 from chaosmission.planning.safety import bundle_fence_shapes
 from chaosmission.vehicle.link import LinkSettings
 from chaosmission.vehicle.parameter_check import preflight
-from chaosmission.vehicle.sortie import Sortie, check_safe, plan_report
+from chaosmission.vehicle.sortie import Sortie, check_safe, plan_report, sortie_files
 
 if TYPE_CHECKING:  # mavsdk is loaded only when a flight starts
     from chaosmission.vehicle.flight import FlightRecord
@@ -138,28 +144,42 @@ def flight_limit_s(bundle: MissionBundle, time_factor: float) -> float:
 
 @dataclass(frozen=True)
 class CoverageBasis:
-    """What the coverage flown is measured on: the plan's free cells and local frame, its
-    swath, the coverage the sortie was planned to add (and which sortie of how many it
-    is), and how the cells were obtained."""
+    """What the coverage flown is measured on: the plan's cells of what the camera can reach
+    (R) and its local frame, its swath, what the sortie was planned to add and the coverage
+    after it, the planned tracks of the sorties before it (lon, lat arrays each), which
+    sortie of how many it is, and how the cells were obtained."""
 
     grid: Grid
     frame: LocalFrame
     swath_m: float
     planned: float
+    planned_after: float
+    earlier: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
     of_sortie: str = ""
     source: str = ""
 
 
 def coverage_line(sortie: Sortie, track: FlightRecord) -> str:
-    """Compare the coverage flown with the planned one, when the plan is known."""
+    """What the flight saw of R, what it added to the sorties before it (as planned), and
+    the coverage after it, each against the plan's figure, when the plan is known."""
     basis = coverage_basis(sortie)
     if isinstance(basis, str):
         return f"flew {len(track.lat)} reported positions; {basis}"
-    flown = flown_coverage(basis.grid, basis.frame, basis.swath_m, track.lon, track.lat)
-    return (
-        f"coverage flown {flown:.1%} (from {len(track.lat)} reported positions) vs planned "
-        f"{basis.planned:.1%}{basis.of_sortie} at swath {basis.swath_m:g} m{basis.source}"
-    )
+    seen = flown_cells(basis.grid, basis.frame, basis.swath_m, track.lon, track.lat)
+    before = np.zeros_like(seen)
+    for lon, lat in basis.earlier:
+        before |= flown_cells(basis.grid, basis.frame, basis.swath_m, lon, lat)
+    reach = basis.grid.free.sum()
+    line = (f"coverage flown{basis.of_sortie}: saw {seen.sum() / reach:.1%} of what the camera "
+            "can reach")
+    if basis.earlier:
+        line += (f", added {(seen & ~before).sum() / reach:.1%} (planned {basis.planned:.1%}), "
+                 f"{(seen | before).sum() / reach:.1%} seen after it with the sorties before it "
+                 f"as planned (planned {basis.planned_after:.1%})")
+    else:
+        line += f" (planned {basis.planned:.1%})"
+    line += f"; from {len(track.lat)} reported positions at swath {basis.swath_m:g} m"
+    return line + basis.source
 
 
 def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
@@ -191,9 +211,11 @@ def coverage_basis(sortie: Sortie) -> CoverageBasis | str:
 def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     """The plan's cells (this run's, or rebuilt for a plan folder) and what report.json
     says the sortie adds."""
-    planned, of_sortie = planned_coverage(sortie, report)
+    planned, planned_after, number, count = planned_coverage(sortie, report)
+    earlier = _earlier_tracks(sortie, number)
+    of_sortie = "" if count <= 1 else f" by sortie {number} of {count}"
     if sortie.plan is not None:
-        return _plan_basis(sortie.plan, planned, of_sortie)
+        return _plan_basis(sortie.plan, planned, planned_after, earlier, of_sortie)
     frame = report["frame"]
     lon0, lat0 = _number(frame["lon0"]), _number(frame["lat0"])
     if not (-180.0 <= lon0 <= 180.0 and -90.0 <= lat0 <= 90.0):
@@ -202,22 +224,43 @@ def _basis(sortie: Sortie, report: dict) -> CoverageBasis:
     local = project_field(*bundle_fence_shapes(tuple(sortie.bundle.fence)), None,
                           LocalFrame(lon0, lat0))
     allowance = _number(report.get("tracking_allowance_m", 0.0))
+    fence_margin, nofly_margin = _number(report["fence_margin_m"]), _number(
+        report["nofly_margin_m"])
+    swath = _number(report["swath_m"], positive=True)
     grid = reachable(rasterize(local, _number(report["resolution_m"], positive=True),
-                               _number(report["fence_margin_m"]) + allowance,
-                               _number(report["nofly_margin_m"]) + allowance,
+                               fence_margin + allowance, nofly_margin + allowance,
                                _number(report["grid_angle_deg"]))).grid
     lost = _number(report["free_area_m2"], positive=True) - grid.free_area_m2
+    if report.get("reach") is not None:  # coverage counts what the camera can reach
+        grid = field_reach(local, grid, swath, fence_margin, nofly_margin).grid
     source = "" if lost == 0 else (
         f" (measured on cells rebuilt from the sortie's fence, which hold {abs(lost):.0f} m2 "
         f"{'less' if lost > 0 else 'more'} free area than the plan's)")
-    return CoverageBasis(grid, local.frame, _number(report["swath_m"], positive=True),
-                         planned, of_sortie, source)
+    return CoverageBasis(grid, local.frame, swath, planned, planned_after, earlier, of_sortie,
+                         source)
 
 
-def _plan_basis(plan: Plan, planned: float, of_sortie: str = "") -> CoverageBasis:
+def _plan_basis(plan: Plan, planned: float, planned_after: float | None = None,
+                earlier: tuple[tuple[np.ndarray, np.ndarray], ...] = (),
+                of_sortie: str = "") -> CoverageBasis:
     """The cells of a plan this run made itself."""
-    return CoverageBasis(plan.grid, plan.local.frame, plan.settings.swath_m, planned,
+    return CoverageBasis(plan.coverage_grid, plan.local.frame, plan.settings.swath_m, planned,
+                         planned if planned_after is None else planned_after, earlier,
                          of_sortie)
+
+
+def _earlier_tracks(sortie: Sortie, number: int) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """The planned tracks (lon, lat) of the plan folder's sorties before sortie ``number``."""
+    if number <= 1:
+        return ()
+    files = sortie_files(sortie.path.parent)
+    tracks = []
+    for earlier in range(1, number):
+        if earlier not in files:
+            raise ValueError(f"its sortie {earlier} has no {sortie_name(earlier)}.plan")
+        lat, lon = np.array(sortie_path(read_plan(files[earlier]))).T
+        tracks.append((lon, lat))
+    return tuple(tracks)
 
 
 def _number(value: object, positive: bool = False) -> float:
@@ -228,19 +271,18 @@ def _number(value: object, positive: bool = False) -> float:
     return number
 
 
-def planned_coverage(sortie: Sortie, report: dict) -> tuple[float, str]:
-    """The coverage the sortie was planned to add, and which sortie of how many it is.
-
-    With several sorties, report.json says what each one adds (found by file name, so a
-    sortie file given on its own counts too); the flown figure of a later sortie can
-    exceed it, as it also counts ground covered before. With one, it is the plan's.
-    """
+def planned_coverage(sortie: Sortie, report: dict) -> tuple[float, float, int, int]:
+    """What the sortie was planned to add, the coverage after it, its number in the plan
+    (found by file name, so a sortie file given on its own counts too) and the plan's
+    number of sorties. With one sortie, both figures are the plan's coverage."""
     sorties = report.get("sorties") or []
     if len(sorties) <= 1:
-        return _number(report["coverage_fraction"]), ""
+        whole = _number(report["coverage_fraction"])
+        return whole, whole, 1, 1
     for number, entry in enumerate(sorties, start=1):
         if not isinstance(entry, dict):
             raise ValueError(f"its sortie {number} is not a JSON object")
         if entry.get("file") == sortie.path.stem:
-            return _number(entry["coverage_added"]), f" for sortie {number} of {len(sorties)}"
+            return (_number(entry["coverage_added"]), _number(entry["coverage_after"]), number,
+                    len(sorties))
     raise ValueError(f"none of its {len(sorties)} sorties is {sortie.path.stem}")

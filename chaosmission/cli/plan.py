@@ -16,6 +16,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
           f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
           f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    if plan.reach is not None:
+        print(f"coverage counts what the camera can reach from the flyable area: "
+              f"{plan.reach.reach_area_m2:.0f} m2, {plan.reach.reach_share:.1%} of the "
+              f"{plan.reach.field_area_m2:.0f} m2 free field (fence minus no-fly zones)")
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")

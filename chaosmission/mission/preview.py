@@ -4,7 +4,8 @@ Left: the field in local metres (equal aspect, so distances and angles look as t
 geofence and its margin, no-fly zones with their margins hatched, sub-regions, safety
 zones, each sortie's chaotic run in its own colour, transitions dashed, the safe legs to and
 from home dotted, home, and a scale bar. Right: how often each swath-sized cell is passed
-over the whole patrol, with the covered fraction in the title, so gaps and hot spots show.
+over the whole patrol, with the share of what the camera can reach seen in the title, so gaps
+and hot spots show.
 
 Everything is drawn with collections (one artist per kind, not one per leg), which keeps a
 10 000-waypoint patrol quick to render; matplotlib runs on the Agg backend, so no display
@@ -88,14 +89,14 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
 
 
 def draw_coverage_curve(ax, plan: Plan) -> None:
-    """Coverage of the free cells after each tenth of the planned path."""
+    """Coverage of what the camera can reach after each tenth of the planned path."""
     curve = plan.metrics.surveillance.coverage_curve
     tenths = np.arange(0, len(curve) + 1) / len(curve)
     km = tenths * plan.metrics.path_length_m / 1000
     ax.plot(km, [0.0, *curve], marker="o", color="tab:blue")
     ax.set_ylim(0, 1.02)
     ax.set_xlabel("path flown (km)")
-    ax.set_ylabel("free area covered")
+    ax.set_ylabel("share of what the camera can reach")
     ax.grid(alpha=0.3)
     watch = plan.metrics.surveillance
     revisit = ("" if watch.revisit_mean_min is None else
@@ -194,8 +195,8 @@ def draw_heat_map(ax, plan: Plan, patrol: Patrol) -> None:
     for zone in plan.local.nofly:
         ax.add_patch(_patch(zone, facecolor="tab:red", edgecolor="darkred", alpha=0.6, lw=0.6))
     covered = patrol.coverage_after[-1] if patrol.sorties else 0.0
-    ax.set_title(f"passes per {plan.settings.swath_m:g} m cell: {covered:.1%} of the free "
-                 f"area covered")
+    ax.set_title(f"passes per {plan.settings.swath_m:g} m cell: {covered:.1%} of what the "
+                 f"camera can reach seen")
 
 
 def visit_grid(plan: Plan, patrol: Patrol) -> tuple[np.ma.MaskedArray, np.ndarray, np.ndarray]:

@@ -54,11 +54,13 @@ def sortie_path(bundle: MissionBundle) -> tuple[tuple[float, float], ...]:
 
 def write_sortie_geojson(
     bundle: MissionBundle, path: str | os.PathLike[str], sortie: int, length_m: float,
-    flight_time_s: float,
+    flight_time_s: float, coverage_added: float, coverage_after: float,
 ) -> Path:
     """Write sortie ``sortie``'s path (``length_m`` long, ``flight_time_s`` in the air) as
-    GeoJSON, atomically."""
-    for name, value in (("length", length_m), ("flight time", flight_time_s)):
+    GeoJSON, atomically, with what it adds to the coverage of what the camera can reach (R)
+    and the coverage after it, as fractions of R: the figures report.json gives the sortie."""
+    for name, value in (("length", length_m), ("flight time", flight_time_s),
+                        ("coverage added", coverage_added), ("coverage after", coverage_after)):
         if not math.isfinite(value):
             raise FieldError(f"{path}: sortie {sortie} {name} {value} is not a finite number")
     feature = {
@@ -68,7 +70,8 @@ def write_sortie_geojson(
             "coordinates": [[lon, lat] for lat, lon in sortie_path(bundle)],
         },
         "properties": {"sortie": sortie, "length_m": length_m,
-                       "flight_time_s": round(flight_time_s, 1), "items": len(bundle.mission)},
+                       "flight_time_s": round(flight_time_s, 1), "items": len(bundle.mission),
+                       "coverage_added": coverage_added, "coverage_after": coverage_after},
     }
     collection = {"type": "FeatureCollection", "features": [feature]}
     return atomic_write_text(path, json.dumps(collection, indent=1, allow_nan=False) + "\n")

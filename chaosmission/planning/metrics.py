@@ -157,16 +157,21 @@ def cumulative_time(uv: np.ndarray, model: FlightModel) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(model.leg_times(uv))])
 
 
-def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) -> Metrics:
-    """All metrics of a coverage path (``model`` turns legs into flight time)."""
+def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel,
+            target: Grid | None = None) -> Metrics:
+    """All metrics of a coverage path (``model`` turns legs into flight time). Coverage
+    and the surveillance figures count the free cells of ``target`` (the cells the camera
+    can reach, chaosmission.planning.reach; default ``grid``'s own), the visit counts and the
+    lawnmower ratio ``grid``'s."""
     if not swath_m > 0:
         raise ValueError(f"swath_m must be positive, got {swath_m}")
     uv = path.uv
     legs = leg_lengths(uv)
     length = float(legs.sum())
     in_transition = path.kind[1:] == TRANSITION
-    free_cells = int(grid.free.sum())
-    passes = swath_passes(grid, uv, swath_m, cumulative_time(uv, model) / 60.0)
+    seen = grid if target is None else target
+    free_cells = int(seen.free.sum())
+    passes = swath_passes(seen, uv, swath_m, cumulative_time(uv, model) / 60.0)
     covered = int((passes.first >= 0).sum())
     visits = visit_counts(grid, uv, swath_m)
     mean = visits.mean() if len(visits) else 0.0
@@ -182,7 +187,7 @@ def measure(grid: Grid, path: CoveragePath, swath_m: float, model: FlightModel) 
         max_transition_steps=path.max_transition_steps,
         transition_share=float(legs[in_transition].sum() / length) if length else 0.0,
         completion_length_m=float(legs[path.kind[1:] == COMPLETION].sum()),
-        surveillance=_surveillance(grid, uv, passes),
+        surveillance=_surveillance(seen, uv, passes),
     )
 
 
@@ -242,14 +247,19 @@ def length_for_coverage(grid: Grid, uv: np.ndarray, swath_m: float,
             for leg in legs_reaching(grid, uv, swath_m, levels)]
 
 
-def flown_coverage(grid: Grid, frame: LocalFrame, swath_m: float, lon: np.ndarray,
-                   lat: np.ndarray) -> float:
-    """Covered share of a plan's free cells (``grid``, in local ``frame``) by a flown track
-    given in lon/lat degrees (e.g. a vehicle's reported positions), with the swath."""
+def flown_cells(grid: Grid, frame: LocalFrame, swath_m: float, lon: np.ndarray,
+                lat: np.ndarray) -> np.ndarray:
+    """Mask of a plan's free cells (``grid``, in local ``frame``) that a track given in
+    lon/lat degrees (a vehicle's reported positions, or a sortie's planned path) covers."""
     x, y = frame.to_local(np.asarray(lon, float), np.asarray(lat, float))
     u, v = grid.to_grid_frame(x, y)
-    covered = covered_cells(grid, np.column_stack([u, v]), swath_m)
-    return float(covered.sum() / grid.free.sum())
+    return covered_cells(grid, np.column_stack([u, v]), swath_m)
+
+
+def flown_coverage(grid: Grid, frame: LocalFrame, swath_m: float, lon: np.ndarray,
+                   lat: np.ndarray) -> float:
+    """Covered share of a plan's free cells by a flown track (:func:`flown_cells`)."""
+    return float(flown_cells(grid, frame, swath_m, lon, lat).sum() / grid.free.sum())
 
 
 @dataclass(frozen=True)
