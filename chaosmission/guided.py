@@ -483,8 +483,8 @@ class GuidedPolicy:
             mine = block == k
             affine = AffineMap.onto(interior(rect, self._place_offsets(rect, draw.margin)))
             points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
-            if draw.snap:
-                points[mine] = self._snap(rect, start, points[mine])
+        if draw.snap:
+            points = self._snapped(rects, block, start, points)
         if draw.edges and self.edge_candidates and not self._lapped_rect(draw.rect):
             position = np.arange(len(points)) % len(self.orbits.states)
             on_edge = position < self.edge_candidates
@@ -536,17 +536,27 @@ class GuidedPolicy:
         near = np.abs([v - t.v0, u - t.u1, v - t.v1, u - t.u0]) < 1e-6
         return int(np.argmax(near)) if near.any() else None
 
-    def _snap(self, rect: Rect, start: Point, points: np.ndarray) -> np.ndarray:
+    def _snapped(self, rects: tuple[Rect, ...], block: np.ndarray, start: Point,
+                 points: np.ndarray) -> np.ndarray:
         """Each point whose leg from ``start`` covers no new cell moved to the uncovered
-        cell centre of ``rect`` nearest to it; the others as they are."""
+        cell centre of its rectangle (``rects[block]``) nearest to it; the others as they
+        are. Every leg is rated in one call, not one per rectangle."""
+        idle = self.raster.gains(start, points) == 0
+        points = points.copy()
+        for k, rect in enumerate(rects):
+            mine = idle & (block == k)
+            if mine.any():
+                points[mine] = self._snap(rect, points[mine])
+        return points
+
+    def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
+        """``points`` (those whose leg covers no new cell) moved to the uncovered cell
+        centres of ``rect`` nearest to them; as they are if it has none."""
         cells = self._cells(rect)
         if self._band:
             cells = cells & self._reach(rect)
         j, i = np.nonzero(cells)
-        if not len(i) or not len(points):
-            return points
-        idle = self.raster.gains(start, points) == 0
-        if not idle.any():
+        if not len(i):
             return points
         g = self.raster.grid
         i0, _, j0, _ = self._window(rect)
@@ -557,12 +567,9 @@ class GuidedPolicy:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        moved = points[idle]
-        nearest = np.argmin(np.hypot(centres[None, :, 0] - moved[:, None, 0],
-                                     centres[None, :, 1] - moved[:, None, 1]), axis=1)
-        points = points.copy()
-        points[idle] = centres[nearest]
-        return points
+        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
+                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
+        return centres[nearest]
 
     def _candidates(self, draw: Draw) -> np.ndarray:
         """The next keyed candidates: ``pooled`` steps of every orbit."""

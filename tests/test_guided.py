@@ -336,9 +336,9 @@ def test_the_observer_snaps_from_the_point_it_guesses_from(monkeypatch):
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
     policy.begin((50.0, 10.0))
     seen = []
-    original = policy._snap
-    monkeypatch.setattr(policy, "_snap", lambda rect, start, points: seen.append(start)
-                        or original(rect, start, points))
+    original = policy.raster.gains
+    monkeypatch.setattr(policy.raster, "gains", lambda start, ends: seen.append(
+        tuple(start)) or original(start, ends))
     draw = Draw(Rect(0, 0, 100, 100), INSET_M, snap=True, targets=(Rect(0, 0, 100, 100),))
     policy.choices(draw, (20.0, 30.0), np.random.default_rng(0), 4)
     assert seen and set(seen) == {(20.0, 30.0)}
@@ -351,7 +351,8 @@ def test_a_completion_candidate_snaps_only_if_its_leg_covers_nothing():
     policy._fly((50.0, 90.0))  # a covered strip 5 m wide along u = 50
     points = np.array([[50.0, 60.0], [80.0, 60.0]])  # a leg within the strip; one across
     assert (policy.raster.gains(policy.last, points) > 0).tolist() == [False, True]
-    snapped, kept = policy._snap(Rect(0, 0, 100, 100), policy.last, points)
+    snapped, kept = policy._snapped((Rect(0, 0, 100, 100),), np.zeros(2, int), policy.last,
+                                    points)
     assert (snapped % 1.0 == 0.5).all() and math.dist(snapped, (50.0, 60.0)) < 4.0
     assert policy.raster.gains(policy.last, snapped[None])[0] > 0
     assert kept.tolist() == [80.0, 60.0]
