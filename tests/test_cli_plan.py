@@ -41,7 +41,7 @@ def test_plan_writes_path_geojson_and_report(tmp_path, capsys):
 
 
 def test_same_seed_gives_the_same_path(tmp_path):
-    args = [str(MISSIONS / "farm.geojson"), "--seed", "42", "--n1", "60"]
+    args = [str(MISSIONS / "farm.geojson"), "--seed", "42", "--until-coverage", "0.5"]
     assert main(["plan", *args, "--out", str(tmp_path / "a")]) == 0
     assert main(["plan", *args, "--out", str(tmp_path / "b")]) == 0
     a = json.loads((tmp_path / "a" / "path.geojson").read_text())["features"][0]
@@ -50,7 +50,7 @@ def test_same_seed_gives_the_same_path(tmp_path):
 
 
 def test_without_seed_a_secure_seed_is_drawn_and_recorded(tmp_path):
-    assert main(["plan", str(MISSIONS / "farm.geojson"), "--n1", "30",
+    assert main(["plan", str(MISSIONS / "farm.geojson"), "--until-coverage", "0.3",
                  "--out", str(tmp_path / "o")]) == 0
     seed = json.loads((tmp_path / "o" / "report.json").read_text())["seed"]
     assert isinstance(seed, int) and seed.bit_length() > 64

@@ -26,7 +26,8 @@ FARM = str(MISSIONS / "farm.geojson")
 @pytest.fixture(scope="module")
 def farm_folder(tmp_path_factory):
     out = tmp_path_factory.mktemp("plans") / "farm"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "21", "--endurance-min", "12"]) == 0
+    assert main(["plan", FARM, "--out", str(out), "--seed", "21", "--endurance-min", "12",
+                 "--until-coverage", "0.6"]) == 0
     return out
 
 
@@ -64,7 +65,8 @@ def test_every_sortie_gets_its_plan_waypoints_and_geojson(farm_folder):
 def test_only_the_asked_formats_are_written_and_rtl_is_honoured(tmp_path):
     out = tmp_path / "rtl"
     assert main(["plan", FARM, "--out", str(out), "--seed", "3", "--format", "plan",
-                 "--end", "rtl", "--firmware", "ardupilot", "--max-items", "60"]) == 0
+                 "--end", "rtl", "--firmware", "ardupilot", "--max-items", "60",
+                 "--until-coverage", "0.6"]) == 0
     names = {p.name for p in out.iterdir()}
     assert not any(n.endswith((".waypoints", ".png")) or n.startswith("sortie-") and
                    n.endswith(".geojson") for n in names)
@@ -84,7 +86,7 @@ def test_an_unsafe_sortie_writes_nothing(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(Plan, "check", unsafe)  # the gate every sortie goes through
     out = tmp_path / "unsafe"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "3"]) == 3
+    assert main(["plan", FARM, "--out", str(out), "--seed", "3", "--until-coverage", "0.3"]) == 3
     assert not out.exists() and list(tmp_path.iterdir()) == []
     assert capsys.readouterr().err.strip().count("\n") == 0
 

@@ -67,9 +67,10 @@ def test_fly_refuses_to_run_without_the_simulator(tmp_path: Path) -> None:
     assert caught.value.code == 2
 
 
-def _folder_sortie(tmp_path: Path, field: Path = FIELD, seed: str = "4") -> Sortie:
+def _folder_sortie(tmp_path: Path, field: Path = FIELD, seed: str = "4",
+                   *options: str) -> Sortie:
     folder = tmp_path / "plan"
-    assert main(["plan", str(field), "--seed", seed, "--out", str(folder)]) == 0
+    assert main(["plan", str(field), "--seed", seed, *options, "--out", str(folder)]) == 0
     path = folder / "sortie-01.plan"
     return Sortie(path, 1, 1, read_plan(path))
 
@@ -83,7 +84,7 @@ def _planned_track(sortie: Sortie) -> FlightRecord:
 def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
     tmp_path: Path
 ) -> None:
-    sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5")
+    sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5", "--until-coverage", "0.6")
     report = json.loads((sortie.path.parent / "report.json").read_text())
     basis = coverage_basis(sortie)
     # the farm's cells the camera can reach come back exactly
@@ -139,7 +140,8 @@ def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
 
 def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(tmp_path: Path) -> None:
     folder = tmp_path / "plan"
-    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--out", str(folder)]
+    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--until-coverage", "0.6",
+            "--out", str(folder)]
     assert main(argv) == 0
     path = folder / "sortie-02.plan"
     sortie = Sortie(path, 1, 1, read_plan(path))  # as `fly DIR/sortie-02.plan` resolves it
