@@ -11,16 +11,19 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 
+from chaosmission import __version__
 from chaosmission.core.errors import ChaosmissionError
 
 COMMANDS = ("plan", "show", "upload", "fly", "sim")
 INTERNAL_ERROR = 70  # EX_SOFTWARE
+CLOSED_PIPE = 128 + signal.SIGPIPE if hasattr(signal, "SIGPIPE") else 1  # as a shell reports it
 TERMINATING = ("SIGTERM", "SIGHUP")
 
 
@@ -31,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Plan chaotic (Standard-map) drone patrol missions, export them and "
         "upload them to a vehicle.",
     )
+    parser.add_argument("--version", action="version", version=f"chaosmission {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -88,6 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("chaosmission: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        return _closed_pipe()
     except Terminated as exc:
         print(f"chaosmission: stopped by {signal.Signals(exc.signum).name}", file=sys.stderr)
         return 128 + exc.signum
@@ -95,6 +101,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"chaosmission: internal error ({type(exc).__name__}: {exc}); please report "
               "it with the command line", file=sys.stderr)
         return INTERNAL_ERROR
+
+
+def _closed_pipe() -> int:
+    """The reader of stdout went away (``show --json | head``): stop quietly, as a shell
+    tool does. Whatever is still buffered for it goes to /dev/null, so that the
+    interpreter's own flush at exit raises no second error."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # stdout is no file descriptor (a test's capture)
+        pass
+    return CLOSED_PIPE
 
 
 if __name__ == "__main__":

@@ -6,21 +6,42 @@ import argparse
 from pathlib import Path
 
 from chaosmission.cli.options import add_mission_options, add_plan_options
-from chaosmission.cli.planning import plan_into
+from chaosmission.cli.planning import PlannedFolder, plan_folder
 
 
 def run(args: argparse.Namespace) -> int:
-    """Plan, write, and print a short summary."""
-    plan, out = plan_into(args, Path(args.out))
+    """Plan, write, and print a short summary (only its last line with --quiet)."""
+    planned = plan_folder(args, Path(args.out))
+    plan, out = planned.plan, planned.folder
     m = plan.metrics
-    print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
-          f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
-          f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    if not args.quiet:
+        print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
+              f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
+              f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")
-    print(f"wrote {out}")
+    if not args.quiet:
+        print(f"wrote {out}")
+    print(at_a_glance(planned))
     return 0
+
+
+def at_a_glance(planned: PlannedFolder) -> str:
+    """The plan in one line: sorties, time in the air, coverage, the largest patch the
+    patrol never sees, and where the folder is."""
+    patrol = planned.patrol
+    count = len(patrol.sorties)
+    covered = patrol.coverage_after[-1] if patrol.sorties else 0.0
+    gap_m2 = planned.plan.metrics.surveillance.largest_gap_m2
+    return (f"{count} sortie{'' if count == 1 else 's'}, "
+            f"{_duration(patrol.total_flight_time_s)} in the air, coverage {covered:.1%}, "
+            f"largest unseen patch {gap_m2:.0f} m2, plan folder {planned.folder}")
+
+
+def _duration(seconds: float) -> str:
+    minutes = round(seconds / 60.0)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                         "QGroundControl .plan) and write the plan folder.")
     parser.add_argument("field", help="field file: GeoJSON FeatureCollection or .plan")
     parser.add_argument("--out", required=True, help="output folder (created or replaced)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar; print only the last line (sorties, flight time, "
+                             "coverage, largest unseen patch, folder) and warnings")
     add_plan_options(parser)
     add_mission_options(parser)
     parser.set_defaults(run=run)

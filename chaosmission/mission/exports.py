@@ -145,12 +145,15 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
 
 
 def load_fitted_field(path: str | os.PathLike[str], max_fence_items: int | None,
-                      settings: PlanSettings
+                      settings: PlanSettings, check: Callable[[Field], None] | None = None
                       ) -> tuple[Field, Field, FieldFit, dict[str, float]]:
     """Load a field file and fit it to the vehicle: (the field as given, the fitted field,
-    the fit, how long each step took in s)."""
+    the fit, how long each step took in s). ``check(field)`` runs between the two, so that
+    a field that cannot be planned is refused before the fit's work."""
     start = time.perf_counter()
     field = load_field(path)
+    if check is not None:
+        check(field)
     loaded = time.perf_counter()
     fitted, fit = fit_field_for_vehicle(field, max_fence_items, settings)
     return field, fitted, fit, {"load": loaded - start, "fit_fence": time.perf_counter() - loaded}

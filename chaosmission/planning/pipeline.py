@@ -195,7 +195,12 @@ def gate(points_xy: np.ndarray, settings: PlanSettings, local: LocalField,
     return result
 
 
-def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
+def _timed(timings: dict[str, float], name: str, stage: Callable[[], T],
+           on_stage: Callable[[str], None] | None = None) -> T:
+    """Run ``stage`` and record its seconds as ``name``; ``on_stage(name)`` is told first
+    (the command's progress bar shows the stage that runs)."""
+    if on_stage is not None:
+        on_stage(name)
     start = time.perf_counter()
     result = stage()
     timings[name] = time.perf_counter() - start
@@ -204,8 +209,8 @@ def _timed(timings: dict[str, float], name: str, stage: Callable[[], T]) -> T:
 
 def plan_field(source: str | Field | LocalField, settings: PlanSettings | None = None,
                original: Field | None = None,
-               on_path: Callable[[Plan], None] | None = None, parallel: bool = False
-               ) -> Plan:
+               on_path: Callable[[Plan], None] | None = None, parallel: bool = False,
+               on_stage: Callable[[str], None] | None = None) -> Plan:
     """Plan a field given as a file path, a lon/lat :class:`Field` or a :class:`LocalField`.
 
     ``original`` is the user's field when ``source`` is its simplified (fence-fitted)
@@ -217,15 +222,15 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     forked, in this process): on a large grid the largest-first partition beside the
     others, and the score as soon as the path exists, so that the gate, the metrics and
     ``on_path`` run beside it (it is the observer replaying the whole planning, a tenth of a
-    large field's command).
+    large field's command). ``on_stage(name)`` is called as each stage starts.
     """
     settings = settings or PlanSettings()
     timings: dict[str, float] = {}
-    field_in = _timed(timings, "load", lambda: load_field(source)) if isinstance(
+    field_in = _timed(timings, "load", lambda: load_field(source), on_stage) if isinstance(
         source, str) else source
     if isinstance(field_in, Field):
         local = _timed(timings, "project", lambda: project_field(
-            field_in.geofence, field_in.nofly, field_in.home))
+            field_in.geofence, field_in.nofly, field_in.home), on_stage)
         user_field: Field | None = field_in
     else:
         local, user_field = field_in, None
@@ -234,10 +239,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
                             "finite distance >= 0")
     kept = _timed(timings, "rasterize", lambda: reachable(rasterize(
         local, settings.resolution_m, settings.fence_clearance_m, settings.nofly_clearance_m,
-        settings.grid_angle)))
+        settings.grid_angle)), on_stage)
     grid = kept.grid
     parts = _timed(timings, "decompose", lambda: decompose(
-        grid, min_side_m=settings.swath_m, method=settings.decomposition, parallel=parallel))
+        grid, min_side_m=settings.swath_m, method=settings.decomposition, parallel=parallel),
+        on_stage)
     seed = settings.seed if settings.seed is not None else secrets.randbits(128)
     rng = np.random.default_rng(seed)
     start = _start_point(parts, local, settings, rng)
@@ -249,7 +255,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         parts, start, settings.n1, settings.loops if until is None else MAX_LOOPS,
         settings.order, rng, policy,
         complete=until is not None if settings.complete is None else settings.complete,
-        targets=_targets(settings, parts)))
+        targets=_targets(settings, parts)), on_stage)
     score = None if record is None else (lambda: replace(
         pooled_score([record], [settings.flight_model.leg_times(path.uv)]),
         corridor_share=corridor_share(parts, settings.swath_m)))
@@ -260,9 +266,9 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         original_local = None if original is None else project_field(
             original.geofence, original.nofly, original.home, local.frame)
         checked = _timed(timings, "safety_gate", lambda: gate(xy, settings, local,
-                                                              original_local))
+                                                              original_local), on_stage)
         metrics = _timed(timings, "metrics", lambda: measure(grid, path, settings.swath_m,
-                                                             settings.flight_model))
+                                                             settings.flight_model), on_stage)
         lonlat = np.column_stack(local.frame.to_geo(xy[:, 0], xy[:, 1]))
         plan = Plan(settings, seed, user_field, local, grid, parts, path, xy, lonlat, metrics,
                     checked, timings, original_local, kept.dropped_m2, kept.dropped_pieces,
@@ -271,6 +277,8 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
             on_path(plan)
         if score is None:
             return plan
+        if on_stage is not None:
+            on_stage("predictability")
         return replace(plan, predictability=_scored(timings, score, scoring))
     finally:
         if scoring is not None:
