@@ -152,3 +152,37 @@ def test_the_reach_bound_is_the_straight_round_trip_to_the_farthest_free_point()
     check_field_fits(field, plan, mission, SortieLimits(endurance_min=seconds / 60 + 0.01))
     with pytest.raises(SortieError, match=f"reaches {reach / 1000:.2f} km from home"):
         check_field_fits(field, plan, mission, SortieLimits(endurance_min=seconds / 60 - 0.01))
+
+
+RULE = "120 m in the EU open category, 400 ft in the US under Part 107"
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--altitude-m", "150"],
+     f"--altitude-m 150 is above the 120 m ceiling over the take-off point ({RULE}); give "
+     "--max-altitude-m only where you are allowed to fly higher"),
+    (["--altitude-m", "150", "--max-altitude-m", "140"],
+     "--altitude-m 150 is above the 140 m ceiling (--max-altitude-m) over the take-off point"),
+    (["--altitude-m", "20", "--max-altitude-m", "25", "--end", "rtl"],
+     "--end rtl: an RTL climbs to 30 m (px4's default RTL_RETURN_ALT), above the 25 m ceiling "
+     "(--max-altitude-m) over the take-off point; or end with land or loiter"),
+    (["--max-altitude-m", "nan"], "--max-altitude-m must be a positive number of metres"),
+])
+def test_altitudes_above_the_ceiling_are_refused(tmp_path, capsys, options, message):
+    out = tmp_path / "o"
+    assert main(["plan", FARM, "--out", str(out), *options]) == 2
+    assert capsys.readouterr().err == f"chaosmission: {message}\n"
+    assert not out.exists()
+
+
+def test_a_raised_ceiling_plans_and_the_output_says_altitudes_are_above_take_off(
+        tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
+                 "--altitude-m", "130", "--max-altitude-m", "140"]) == 0
+    assert ("altitudes are above the take-off point (home), not above the ground under the "
+            "path: flight 130 m, ceiling 140 m") in capsys.readouterr().out.splitlines()
+    assert json.loads((out / "report.json").read_text())["mission"]["altitude_m"] == 130
+    # 120 m is the default ceiling's edge: allowed
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
+                 "--altitude-m", "120"]) == 0

@@ -17,6 +17,7 @@ from chaosmission.mission.build import END_ACTIONS, FIRMWARES, MissionSettings
 from chaosmission.mission.exports import DEFAULT_MAX_FENCE_ITEMS, FORMATS, Exporter, FieldFit
 from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN, DEFAULT_MAX_ITEMS, SortieLimits
 from chaosmission.planning.coverage import ORDERS
+from chaosmission.planning.flight_model import FlightModel
 from chaosmission.planning.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.planning.metrics import DEFAULT_SWATH_M
 from chaosmission.planning.pipeline import (
@@ -34,6 +35,10 @@ FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swat
 
 
 MAX_N1 = 10_000_000
+# The usual legal ceiling above the take-off point: 120 m in the EU's open category
+# (Regulation 2019/947), 400 ft (121.9 m) under the US Part 107; 120 m keeps both.
+DEFAULT_MAX_ALTITUDE_M = 120.0
+CEILING_RULE = "120 m in the EU open category, 400 ft in the US under Part 107"
 T = TypeVar("T")
 _DEFAULTS = MissionSettings()
 
@@ -191,7 +196,12 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
     """The options that turn a plan into sorties and files."""
     g = parser.add_argument_group("mission and vehicle")
     g.add_argument("--altitude-m", type=float, default=_DEFAULTS.altitude_m,
-                   help=f"flight altitude above home (default {_DEFAULTS.altitude_m:g})")
+                   help=f"flight altitude above the take-off point (home), not above the "
+                        f"ground under the path (default {_DEFAULTS.altitude_m:g})")
+    g.add_argument("--max-altitude-m", type=float, default=DEFAULT_MAX_ALTITUDE_M, metavar="M",
+                   help=f"ceiling above the take-off point for the flight and for an RTL's "
+                        f"return altitude (default {DEFAULT_MAX_ALTITUDE_M:g}: {CEILING_RULE}); "
+                        "raise it only where you are allowed to fly higher")
     g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
                    help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
     g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
@@ -242,13 +252,36 @@ def _option(args: argparse.Namespace, name: str, default: T) -> T:
 
 
 def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
-    """How sorties are flown, from the parsed options."""
-    return MissionSettings(
+    """How sorties are flown, from the parsed options (within the altitude ceiling)."""
+    settings = MissionSettings(
         altitude_m=_option(args, "altitude_m", _DEFAULTS.altitude_m),
         speed_m_s=_option(args, "speed_m_s", _DEFAULTS.speed_m_s),
         end=_option(args, "end", _DEFAULTS.end),
         firmware=_option(args, "firmware", _DEFAULTS.firmware),
     )
+    check_ceiling(settings, _option(args, "max_altitude_m", DEFAULT_MAX_ALTITUDE_M))
+    return settings
+
+
+def check_ceiling(settings: MissionSettings, ceiling_m: float) -> None:
+    """Refuse a flight altitude, or an RTL's return altitude (the firmware's default, which
+    an RTL climbs to when it is higher), above ``ceiling_m`` over the take-off point."""
+    if not (math.isfinite(ceiling_m) and ceiling_m > 0):
+        raise UsageError("--max-altitude-m must be a positive number of metres")
+    if ceiling_m == DEFAULT_MAX_ALTITUDE_M:
+        ceiling = (f"the {ceiling_m:g} m ceiling over the take-off point ({CEILING_RULE}); "
+                   "give --max-altitude-m only where you are allowed to fly higher")
+    else:
+        ceiling = f"the {ceiling_m:g} m ceiling (--max-altitude-m) over the take-off point"
+    if settings.altitude_m > ceiling_m:
+        raise UsageError(f"--altitude-m {settings.altitude_m:g} is above {ceiling}")
+    if settings.end == "rtl":
+        top = FlightModel(settings.firmware, settings.speed_m_s).return_altitude_m(
+            settings.altitude_m)
+        if top > ceiling_m:
+            name = "RTL_RETURN_ALT" if settings.firmware == "px4" else "RTL_ALT"
+            raise UsageError(f"--end rtl: an RTL climbs to {top:g} m ({settings.firmware}'s "
+                             f"default {name}), above {ceiling}; or end with land or loiter")
 
 
 def limits_from(args: argparse.Namespace) -> SortieLimits:

@@ -22,6 +22,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")
     if not args.quiet:
+        print(f"altitudes are above the take-off point (home), not above the ground under "
+              f"the path: flight {args.altitude_m:g} m, ceiling {args.max_altitude_m:g} m")
         print(f"wrote {out}")
     print(at_a_glance(planned))
     return 0
