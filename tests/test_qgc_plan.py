@@ -335,3 +335,20 @@ def test_mavsdk_imports_our_plan_as_our_items(tmp_path, firmware):
     assert home.z == pytest.approx(ours_home.z)
     assert same_items([replace(i, current=0) for i in mission[1:]],
                       [replace(i, current=0) for i in bundle.mission[1:]])
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+def test_planned_home_is_the_take_off_item_s_position_to_the_digit(tmp_path, firmware):
+    """QGroundControl draws Launch and Takeoff as one marker only when they are equal."""
+    from chaosmission.cli.main import main
+
+    out = tmp_path / "o"
+    field = Path(__file__).resolve().parents[1] / "missions" / "farm.geojson"
+    assert main(["plan", str(field), "--out", str(out), "--seed", "5", "--n1", "40",
+                 "--firmware", firmware, "--quiet"]) == 0
+    plan = json.loads((out / "sortie-01.plan").read_text())
+    takeoff = next(i for i in plan["mission"]["items"]
+                   if i["command"] == MAV.MAV_CMD_NAV_TAKEOFF)
+    home = plan["mission"]["plannedHomePosition"]
+    assert home[:2] == takeoff["params"][4:6]
+    assert read_plan(out / "sortie-01.plan").home == tuple(home)

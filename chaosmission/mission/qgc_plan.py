@@ -41,6 +41,7 @@ from chaosmission.core.items import (
     POSITIONAL_COMMANDS,
     MissionBundle,
     MissionItem,
+    degrees_to_e7,
     is_ardupilot_home,
     numbered,
     position_int,
@@ -95,7 +96,7 @@ def write_plan(
             "cruiseSpeed": cruise_speed,
             "hoverSpeed": hover_speed,
             "globalPlanAltitudeMode": ALTITUDE_MODE_RELATIVE,
-            "plannedHomePosition": list(bundle.home),
+            "plannedHomePosition": planned_home(bundle.home),
             "items": [
                 _simple_item_json(item, jump_id)
                 for jump_id, item in enumerate(_plan_mission_items(bundle, path), start=1)
@@ -109,6 +110,14 @@ def write_plan(
     }
     text = json.dumps(plan, indent=4, sort_keys=True, allow_nan=False) + "\n"
     return atomic_write_text(path, text)
+
+
+def planned_home(home: tuple[float, float, float]) -> list[float]:
+    """``plannedHomePosition`` [lat, lon, alt AMSL] at the 1e-7 degree of the items: the
+    take-off item at home then holds the very same numbers, and QGroundControl draws Launch
+    and Takeoff as one marker only when they are equal."""
+    lat, lon, alt = home
+    return [degrees_to_e7(lat) / 1e7, degrees_to_e7(lon) / 1e7, float(alt)]
 
 
 def _plan_mission_items(
