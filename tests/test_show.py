@@ -19,7 +19,7 @@ def folder(tmp_path_factory):
 
 
 def test_a_folder_summary_lists_every_sortie(folder, capsys):
-    assert main(["show", str(folder)]) == 0
+    assert main(["show", str(folder), "--show-seed"]) == 0
     text = capsys.readouterr().out
     report = json.loads((folder / "report.json").read_text())
     assert f"seed {report['seed']}" in text

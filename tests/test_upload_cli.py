@@ -55,7 +55,7 @@ def test_default_output_folder_is_new_timestamped_and_printed(
     (folder,) = (tmp_path / "chaosmission-out").iterdir()
     out = capsys.readouterr().out
     assert f"into chaosmission-out/{folder.name}" in out
-    assert "seed 2" in out
+    assert "seed 2" not in out and "its report.json holds the seed" in out
     assert (folder / "sortie-01.plan").is_file()
 
 

@@ -35,6 +35,8 @@ FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swat
 
 
 MAX_N1 = 10_000_000
+# A seed is as secret as its bits: below 64, a computer can try every one.
+GUESSABLE_SEED_BITS = 64
 # The usual legal ceiling above the take-off point: 120 m in the EU's open category
 # (Regulation 2019/947), 400 ft (121.9 m) under the US Part 107; 120 m keeps both.
 DEFAULT_MAX_ALTITUDE_M = 120.0
@@ -63,7 +65,11 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("planning")
     g.add_argument("--seed", type=int, default=None,
                    help="integer seed to replay a patrol; default: 128 secure random bits, "
-                        "recorded in report.json")
+                        "recorded in report.json (the seed regenerates the whole patrol: a "
+                        "seed under 64 bits is guessable)")
+    g.add_argument("--show-seed", action="store_true",
+                   help="print the seed on the terminal (by default it is only in the plan "
+                        "folder's report.json, which only its owner can read)")
     g.add_argument("--k", type=float, default=8.0,
                    help="Standard map parameter K (default 8: full mapping, largest Lyapunov "
                         "exponent in the paper)")
@@ -140,6 +146,16 @@ def _check_numbers(args: argparse.Namespace) -> None:
         raise UsageError("--seed must be a non-negative integer")
     if args.n1 > MAX_N1:
         raise UsageError(f"--n1 must be at most {MAX_N1}")
+
+
+def seed_warning(args: argparse.Namespace) -> str | None:
+    """The warning for a ``--seed`` of fewer than :data:`GUESSABLE_SEED_BITS` bits."""
+    seed = getattr(args, "seed", None)
+    if seed is None or seed.bit_length() >= GUESSABLE_SEED_BITS:
+        return None
+    return (f"warning: the --seed given has {seed.bit_length()} bits, fewer than "
+            f"{GUESSABLE_SEED_BITS}: it is guessable, and whoever guesses it can compute the "
+            "whole patrol; leave --seed out for 128 secure random bits")
 
 
 def settings_from(args: argparse.Namespace) -> PlanSettings:

@@ -17,7 +17,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
               f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
-              f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+              f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m"
+              + (f", seed {plan.seed}" if args.show_seed else ""))
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")

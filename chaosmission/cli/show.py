@@ -39,6 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="a `chaosmission plan` output folder or a .plan file")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object instead of text")
+    parser.add_argument("--show-seed", action="store_true",
+                        help="include a plan folder's seed, which regenerates the whole patrol "
+                             "(left out by default, so that a terminal log does not give it "
+                             "away; report.json holds it)")
     parser.set_defaults(run=run)
 
 
@@ -47,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     target = Path(args.target)
     if target.is_dir():
         summary = folder_summary(target)
+        if not args.show_seed:
+            summary["seed"] = None
         text = folder_text(summary)
     elif target.is_file():
         summary = plan_file_summary(target)
@@ -124,8 +130,8 @@ def predictability_text(score: dict[str, Any]) -> str:
 def folder_text(summary: dict[str, Any]) -> str:
     """The folder summary as a few lines and a table of sorties."""
     path, patrol = summary["path"], summary["patrol"]
-    lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, "
-             f"seed {summary['seed']}"]
+    seed = "seed hidden (--show-seed)" if summary["seed"] is None else f"seed {summary['seed']}"
+    lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, {seed}"]
     if path.get("path_length_m") is not None:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "

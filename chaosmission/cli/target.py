@@ -44,7 +44,11 @@ def plan_here(args: argparse.Namespace, field: Path, say: Say) -> tuple[Plan, Pa
     out = args.out if args.out is not None else new_out_dir(DEFAULT_OUT_ROOT)
     args.field = str(field)
     plan, folder = plan_into(args, out)
-    say(f"planned {field} with seed {plan.seed} into {folder} (replay with --seed {plan.seed})")
+    if getattr(args, "show_seed", False):
+        say(f"planned {field} with seed {plan.seed} into {folder} (replay with --seed "
+            f"{plan.seed})")
+    else:
+        say(f"planned {field} into {folder} (its report.json holds the seed that replays it)")
     return plan, folder
 
 

@@ -4,6 +4,8 @@ Everything is first written into a hidden temporary folder beside the target and
 then moved into place, so that a failure at any point leaves no half-written folder.
 An existing folder is replaced only when it holds nothing but a plan folder's own files
 (path.geojson, report.json, preview.png, sortie-NN.*), never a folder of someone else's.
+The folder is its owner's only (mode 700, files 600): it holds the whole patrol, and its
+report.json the seed that regenerates it.
 """
 
 from __future__ import annotations
@@ -28,6 +30,11 @@ from chaosmission.planning.coverage import ENTRY
 from chaosmission.planning.decomposition import Rect
 from chaosmission.planning.pipeline import Plan
 from chaosmission.planning.transitions import SafetyZone
+
+# The plan folder holds the whole patrol and its seed: its owner's only (the umask may
+# take more away, never add).
+FOLDER_MODE = 0o700
+FILE_MODE = 0o600
 
 
 class OutputError(ChaosmissionError):
@@ -211,8 +218,10 @@ def staged_folder(out_dir: Path) -> Iterator[Path]:
     except OSError as exc:
         raise OutputError(f"{out_dir}: cannot create the folder ({exc.strerror})") from None
     try:
-        staging.chmod(0o777 & ~current_umask())
+        staging.chmod(FOLDER_MODE & ~current_umask())
         yield staging
+        for path in staging.iterdir():
+            path.chmod(FILE_MODE & ~current_umask())
         _swap_in(staging, out_dir)
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)

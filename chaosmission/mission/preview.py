@@ -78,12 +78,12 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
         ax.set_xlim(*_padded(plan.local.geofence.bounds[0::2]))
         ax.set_ylim(*_padded(plan.local.geofence.bounds[1::2]))
         add_scale_bar(ax)
-    seed = str(plan.seed)
-    figure.suptitle(f"{plan.field.source if plan.field else 'field'}: "
+    # The file's name only, and no part of the seed: the picture is what gets shared.
+    figure.suptitle(f"{Path(plan.field.source).name if plan.field else 'field'}: "
                     f"{len(patrol.sorties)} sortie{'' if len(patrol.sorties) == 1 else 's'}, "
                     f"{patrol.total_length_m / 1000:.1f} km, "
                     f"{patrol.total_flight_time_s / 60:.0f} min as {plan.settings.firmware} "
-                    f"flies it, seed {seed[:12]}{'...' if len(seed) > 12 else ''}")
+                    "flies it")
     return figure
 
 
