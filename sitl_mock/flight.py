@@ -31,6 +31,7 @@ from chaosmission.planning.flight_model import FlightModel
 from sitl_mock.config import FenceAction, Flavour, MissionEnd, VehicleConfig
 from sitl_mock.fence import Geofence
 from sitl_mock.link import MAV
+from sitl_mock.missions import PAYLOAD_COMMANDS
 
 ABSOLUTE_FRAMES = frozenset({MAV.MAV_FRAME_GLOBAL, MAV.MAV_FRAME_GLOBAL_INT})
 EPSILON_S = 1e-9
@@ -355,6 +356,10 @@ class Flight:
     def _item_goals(self, item: MissionItem) -> list[Goal]:
         """The goals that fly ``item``; the last one reports it reached."""
         command = item.command
+        if command in PAYLOAD_COMMANDS:
+            self.events.log("FLIGHT", f"payload command {command} of item {item.seq} (no "
+                            "camera or gimbal in the mock)")
+            return []
         if command == MAV.MAV_CMD_DO_CHANGE_SPEED:
             if item.param2 > 0:
                 self.body.speed = item.param2

@@ -71,9 +71,15 @@ POSITIONAL_MISSION_COMMANDS = frozenset(
         MAV.MAV_CMD_NAV_LOITER_TIME,
     }
 )
+# Payload commands both firmwares store (PX4 without CONDITION_YAW, which takes a waypoint's
+# yaw instead); the mock stores them and flies past them.
+PAYLOAD_COMMANDS = frozenset(
+    {MAV.MAV_CMD_VIDEO_START_CAPTURE, MAV.MAV_CMD_VIDEO_STOP_CAPTURE,
+     MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, MAV.MAV_CMD_CONDITION_YAW}
+)
 PLAIN_MISSION_COMMANDS = frozenset(
     {MAV.MAV_CMD_DO_CHANGE_SPEED, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH}
-)
+) | PAYLOAD_COMMANDS
 FENCE_POLYGON_COMMANDS = frozenset(
     {
         MAV.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
@@ -125,6 +131,12 @@ def as_downloaded(item: MissionItem, flavour: Flavour) -> MissionItem:
     param4 = item.param4
     if item.command == MAV.MAV_CMD_NAV_LAND:
         param4 = -1.0 if not math.isnan(param4) and param4 < 0 else 1.0
+    if item.command in (MAV.MAV_CMD_VIDEO_START_CAPTURE, MAV.MAV_CMD_VIDEO_STOP_CAPTURE):
+        return replace(item, frame=frame, param2=0.0, param3=0.0, param4=0.0)  # stream id only
+    if item.command == MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW:  # int8/int16 whole degrees
+        return replace(item, frame=frame, **{name: float(math.trunc(value)) if math.isfinite(
+            value) else 0.0 for name, value in (("param1", item.param1), ("param2", item.param2),
+                                                ("param3", item.param3), ("param4", item.param4))})
     return replace(item, frame=frame, param4=param4)
 
 

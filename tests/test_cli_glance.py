@@ -43,9 +43,10 @@ def test_plan_ends_with_sorties_time_coverage_gap_and_folder(tmp_path, capsys):
 
 def test_quiet_plan_prints_the_last_line_only(tmp_path, capsys):
     out = tmp_path / "o"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60"]) == 0
+    seed = str(2 ** 100 + 5)  # not guessable: no warning
+    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60"]) == 0
     full = capsys.readouterr().out.splitlines()
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
+    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60",
                  "--quiet"]) == 0
     captured = capsys.readouterr()
     assert captured.out.splitlines() == full[-1:] and captured.err == ""

@@ -65,12 +65,84 @@ def test_end_actions(firmware):
     assert loiter[-1].z == 40
 
 
+PAYLOADS = [{}, {"video": True}, {"gimbal_pitch_deg": -90.0}, {"heading": "track"},
+            {"heading": 45.0, "video": True, "gimbal_pitch_deg": -30.0}]
+
+
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
 @pytest.mark.parametrize("end", ["land", "rtl", "loiter"])
 @pytest.mark.parametrize("n", [1, 7])
-def test_count_items_matches_build(firmware, end, n):
-    settings = MissionSettings(end=end, firmware=firmware)
+@pytest.mark.parametrize("payload", PAYLOADS)
+def test_count_items_matches_build(firmware, end, n, payload):
+    settings = MissionSettings(end=end, firmware=firmware, **payload)
     assert count_items(n, settings) == len(build_mission(WAYPOINTS[:1] * n, HOME, settings))
+
+
+@pytest.mark.parametrize("firmware", ["px4", "ardupilot"])
+@pytest.mark.parametrize("end", ["land", "rtl", "loiter"])
+def test_video_runs_from_after_take_off_to_before_the_end(firmware, end):
+    items = build_mission(WAYPOINTS, HOME, MissionSettings(firmware=firmware, end=end,
+                                                           video=True, gimbal_pitch_deg=-90.0))
+    names = commands(items)
+    takeoff = names.index(MAV.MAV_CMD_NAV_TAKEOFF)
+    assert names[takeoff + 1:takeoff + 4] == [MAV.MAV_CMD_DO_CHANGE_SPEED,
+                                              MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                                              MAV.MAV_CMD_VIDEO_START_CAPTURE]
+    assert names[-2] == MAV.MAV_CMD_VIDEO_STOP_CAPTURE
+    assert names.count(MAV.MAV_CMD_VIDEO_START_CAPTURE) == 1
+    payload = [i for i in items if i.command in (MAV.MAV_CMD_VIDEO_START_CAPTURE,
+                                                 MAV.MAV_CMD_VIDEO_STOP_CAPTURE,
+                                                 MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)]
+    assert all(i.frame == MAV.MAV_FRAME_MISSION and (i.x, i.y, i.z) == (0, 0, 0)
+               for i in payload)
+
+
+def test_gimbal_pitch_is_whole_degrees_for_ardupilot_and_as_given_for_px4():
+    def gimbal(firmware):
+        items = build_mission(WAYPOINTS, HOME, MissionSettings(firmware=firmware,
+                                                               gimbal_pitch_deg=-45.4))
+        return next(i for i in items if i.command == MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)
+
+    ap, px4 = gimbal("ardupilot"), gimbal("px4")
+    assert (ap.param1, ap.param2, ap.param3, ap.param4) == (-45.0, 0.0, 0.0, 0.0)
+    assert px4.param1 == -45.4 and px4.param2 == 0.0
+    assert math.isnan(px4.param3) and math.isnan(px4.param4)
+
+
+def _bearing(a, b):
+    east = (b[1] - a[1]) * math.cos(math.radians((a[0] + b[0]) / 2))
+    return math.degrees(math.atan2(east, b[0] - a[0])) % 360
+
+
+def test_track_heading_is_each_leg_s_direction():
+    legs = list(zip([HOME[:2], *WAYPOINTS[:-1]], WAYPOINTS, strict=True))
+    px4 = build_mission(WAYPOINTS, HOME, MissionSettings(heading="track"))
+    yaws = [i.param4 for i in px4 if i.command == MAV.MAV_CMD_NAV_WAYPOINT]
+    assert yaws == pytest.approx([_bearing(a, b) for a, b in legs], abs=0.5)  # PX4-kept
+    assert MAV.MAV_CMD_CONDITION_YAW not in commands(px4)
+    ap = build_mission(WAYPOINTS, HOME, MissionSettings(heading="track", firmware="ardupilot"))
+    names = commands(ap)
+    for k, item in enumerate(ap):
+        if item.command == MAV.MAV_CMD_NAV_WAYPOINT and k > 0:  # item 0 is home
+            assert item.param4 == 0.0 and names[k + 1] == MAV.MAV_CMD_CONDITION_YAW
+    yaws = [i.param1 for i in ap if i.command == MAV.MAV_CMD_CONDITION_YAW]
+    assert yaws == pytest.approx([_bearing(a, b) for a, b in legs], abs=0.006)
+    fixed = build_mission(WAYPOINTS, HOME, MissionSettings(heading=90.0, firmware="ardupilot"))
+    assert {i.param1 for i in fixed if i.command == MAV.MAV_CMD_CONDITION_YAW} == {90.0}
+
+
+def test_px4_yaw_is_a_value_px4_hands_back_unchanged():
+    """PX4 stores a waypoint's yaw as float radians and sends back float degrees of them."""
+    import numpy as np
+
+    from chaosmission.mission.build import px4_kept_yaw
+
+    f32 = np.float32
+    for degrees in np.arange(0.0, 360.0, 0.37):
+        kept = f32(px4_kept_yaw(float(degrees)))
+        back = f32(f32(kept * (f32(math.pi) / f32(180))) * (f32(180) / f32(math.pi)))
+        assert back == kept
+        assert abs((float(kept) - degrees + 180) % 360 - 180) <= 0.5
 
 
 @pytest.mark.parametrize("firmware", ["px4", "ardupilot"])

@@ -79,8 +79,8 @@ def test_the_preview_names_the_field_by_file_name_without_the_seed():
 def test_a_seed_under_64_bits_is_called_guessable(tmp_path, capsys, seed, bits):
     assert main(["plan", FARM, "--out", str(tmp_path / "o"), *QUICK, "--quiet",
                  "--seed", seed]) == 0
-    err = capsys.readouterr().err
-    warning = (f"chaosmission: warning: the --seed given has {bits} bits, fewer than 64: it is "
-               "guessable, and whoever guesses it can compute the whole patrol; leave --seed "
-               "out for 128 secure random bits\n")
-    assert err == (warning if bits < 64 else "")
+    out = capsys.readouterr().out.splitlines()
+    warning = (f"warning: the --seed given has {bits} bits, fewer than 64: it is guessable, and "
+               "whoever guesses it can compute the whole patrol; leave --seed out for 128 "
+               "secure random bits")
+    assert out[:-1] == ([warning] if bits < 64 else [])

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from chaosmission.cli.main import main
+from chaosmission.core.items import MAV
 from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie
@@ -84,3 +85,56 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
         assert "read back identical" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
     _check_flight(folder, record)
+
+
+PAYLOAD = ["--camera-fov-deg", "60", "--video", "--gimbal-pitch-deg", "-90", "--heading",
+           "track"]
+
+
+def _payload_plan(tmp_path: Path, firmware: str, *extra: str) -> Path:
+    folder = tmp_path / f"farm-payload-{firmware}"
+    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--firmware", firmware,
+            "--endurance-min", "4", "--out", str(folder), "--quiet", *PAYLOAD, *extra]
+    assert main(argv) == 0
+    return folder
+
+
+def _commands(folder: Path) -> list[int]:
+    return [item.command for item in read_plan(folder / "sortie-01.plan").mission]
+
+
+@needs_px4
+def test_px4_takes_and_reads_back_the_camera_gimbal_video_and_heading_items(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _payload_plan(tmp_path, "px4")
+    commands = _commands(folder)
+    assert commands.count(MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW) == 1
+    assert commands[:4] == [MAV.MAV_CMD_NAV_TAKEOFF, MAV.MAV_CMD_DO_CHANGE_SPEED,
+                            MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                            MAV.MAV_CMD_VIDEO_START_CAPTURE]
+    assert commands[-2:] == [MAV.MAV_CMD_VIDEO_STOP_CAPTURE, MAV.MAV_CMD_NAV_LAND]
+    assert MAV.MAV_CMD_CONDITION_YAW not in commands  # PX4 keeps the waypoints' yaw
+    with simulator("px4", HOME, SPEEDUP) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60"]
+        assert main(argv) == 0
+        assert "read back identical" in capsys.readouterr().out
+
+
+@needs_ardupilot
+def test_ardupilot_takes_and_reads_back_the_camera_gimbal_video_and_yaw_items(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = _payload_plan(tmp_path, "ardupilot", "--gimbal-pitch-deg", "-45.5")
+    commands = _commands(folder)
+    waypoints = commands.count(MAV.MAV_CMD_NAV_WAYPOINT) - 1  # item 0 is home
+    assert commands.count(MAV.MAV_CMD_CONDITION_YAW) == waypoints
+    assert commands[-2:] == [MAV.MAV_CMD_VIDEO_STOP_CAPTURE, MAV.MAV_CMD_NAV_LAND]
+    gimbal = next(i for i in read_plan(folder / "sortie-01.plan").mission
+                  if i.command == MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW)
+    assert gimbal.param1 == -46.0  # whole degrees, as AP_Mission stores them
+    with simulator("ardupilot", HOME, SPEEDUP) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60",
+                "--set-params"]
+        assert main(argv) == 0
+        assert "read back identical" in capsys.readouterr().out

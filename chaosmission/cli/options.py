@@ -31,7 +31,7 @@ from chaosmission.planning.pipeline import (
 )
 
 DEFAULT_OUT_ROOT = Path("chaosmission-out")
-FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
+FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m")
 
 
 MAX_N1 = 10_000_000
@@ -87,9 +87,15 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                    help=f"keep this far inside the geofence (default {DEFAULT_FENCE_MARGIN_M:g})")
     g.add_argument("--nofly-margin-m", type=float, default=DEFAULT_NOFLY_MARGIN_M,
                    help=f"keep this far from no-fly zones (default {DEFAULT_NOFLY_MARGIN_M:g})")
-    g.add_argument("--swath-m", type=float, default=DEFAULT_SWATH_M,
-                   help=f"sensor swath width for the coverage figures "
-                        f"(default {DEFAULT_SWATH_M:g})")
+    g.add_argument("--swath-m", type=float, default=None,
+                   help=f"width of ground the sensor sees across the track, for the planner's "
+                        f"choices and the coverage figures (default: what --camera-fov-deg "
+                        f"sees at --altitude-m, else {DEFAULT_SWATH_M:g}); at most what the "
+                        "camera sees")
+    g.add_argument("--camera-fov-deg", type=float, default=None, metavar="H",
+                   help="horizontal field of view of a camera pointing straight down, its "
+                        "width across the track: the swath is derived from it and the "
+                        "altitude (not with another --gimbal-pitch-deg or a fixed --heading)")
     g.add_argument("--grid-angle", type=_grid_angle, default="auto",
                    help="grid rotation in degrees, or 'auto' to align it with the field")
     g.add_argument("--decomposition", default="best",
@@ -134,8 +140,8 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
 
 def _check_numbers(args: argparse.Namespace) -> None:
     """Refuse values that parse but cannot be planned with: not finite, negative, huge."""
-    for name in FINITE_OPTIONS:
-        if not math.isfinite(getattr(args, name)):
+    for name in (*FINITE_OPTIONS, "swath_m"):
+        if getattr(args, name, None) is not None and not math.isfinite(getattr(args, name)):
             raise UsageError(f"--{name.replace('_', '-')} must be a finite number")
     if isinstance(args.grid_angle, float) and not math.isfinite(args.grid_angle):
         raise UsageError("--grid-angle must be 'auto' or a finite number of degrees")
@@ -165,7 +171,7 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         if getattr(args, name) < 1:
             raise UsageError(f"--{name} must be at least 1, got {getattr(args, name)}")
     for name in ("resolution_m", "swath_m"):
-        if not getattr(args, name) > 0:
+        if getattr(args, name) is not None and not getattr(args, name) > 0:
             raise UsageError(f"--{name.replace('_', '-')} must be positive")
     until = getattr(args, "until_coverage", None)
     if until is not None and not 0 < until <= 1:
@@ -194,10 +200,63 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
         complete=True if getattr(args, "complete", False) else None,
         k=args.k, n1=args.n1, loops=args.loops, order=args.order,
         resolution_m=args.resolution_m, fence_margin_m=args.fence_margin_m,
-        nofly_margin_m=args.nofly_margin_m, swath_m=args.swath_m, grid_angle=args.grid_angle,
+        nofly_margin_m=args.nofly_margin_m, swath_m=swath(args)[0], grid_angle=args.grid_angle,
         decomposition=args.decomposition, seed=args.seed,
         speed_m_s=speed, firmware=firmware, tracking_allowance_m=allowance,
     )
+
+
+def swath(args: argparse.Namespace) -> tuple[float, str | None]:
+    """The swath in metres, and what the output should say about where it comes from.
+
+    With ``--camera-fov-deg`` and a camera pointing straight down (no gimbal pitch, or -90)
+    whose width lies across the track (no fixed heading), the camera sees
+    2 h tan(H / 2) across the track from altitude h: that is the swath, and a wider
+    ``--swath-m`` is refused (a narrower one is kept, for overlap). Otherwise the camera's
+    footprint across the track is not known and ``--swath-m`` (or its default) is used.
+    """
+    given = getattr(args, "swath_m", None)
+    fov = getattr(args, "camera_fov_deg", None)
+    if fov is None:
+        return (DEFAULT_SWATH_M if given is None else given), None
+    if not (math.isfinite(fov) and 0 < fov < 180):
+        raise UsageError(f"--camera-fov-deg must be between 0 and 180 degrees, got {fov:g}")
+    pitch = getattr(args, "gimbal_pitch_deg", None)
+    heading = getattr(args, "heading", None)
+    kept = DEFAULT_SWATH_M if given is None else given
+    if pitch is not None and pitch != -90:
+        return kept, (f"the camera points at {pitch:g} degrees, not straight down (-90): the "
+                      f"swath is not derived from --camera-fov-deg; the coverage figures use "
+                      f"a {kept:g} m swath (--swath-m)")
+    if heading is not None and heading != "track":
+        return kept, ("with a fixed --heading the camera's width lies across the track only "
+                      "where the track runs across that heading: the swath is not derived "
+                      f"from --camera-fov-deg; the coverage figures use a {kept:g} m swath "
+                      "(--swath-m)")
+    altitude = _option(args, "altitude_m", _DEFAULTS.altitude_m)
+    # To the centimetre below: the swath never exceeds what the camera sees.
+    seen = math.floor(200.0 * altitude * math.tan(math.radians(fov) / 2.0)) / 100.0
+    if given is not None and given > seen:
+        raise UsageError(f"--swath-m {given:g} is wider than the {seen:.1f} m a camera of "
+                         f"{fov:g} degrees (--camera-fov-deg) pointing straight down sees "
+                         f"across the track from {altitude:g} m")
+    if given is not None:
+        return given, (f"swath {given:g} m (--swath-m), within the {seen:.1f} m the camera "
+                       f"sees from {altitude:g} m")
+    return seen, (f"swath {seen:g} m: what a camera of {fov:g} degrees pointing straight "
+                  f"down sees across the track from {altitude:g} m above the take-off point")
+
+
+def option_notes(args: argparse.Namespace) -> list[str]:
+    """What the output says about how the options were taken: where the swath comes from,
+    a gimbal pitch that ArduPilot rounds."""
+    notes = [note for note in (swath(args)[1],) if note]
+    pitch = getattr(args, "gimbal_pitch_deg", None)
+    if (pitch is not None and _option(args, "firmware", _DEFAULTS.firmware) == "ardupilot"
+            and pitch != round(pitch)):
+        notes.append(f"ArduPilot stores the gimbal pitch in whole degrees: {pitch:g} is sent "
+                     f"as {round(pitch)}")
+    return notes
 
 
 def _stealth(args: argparse.Namespace) -> dict:
@@ -243,9 +302,32 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--max-fence-items", type=int, default=DEFAULT_MAX_FENCE_ITEMS,
                    help=f"fence vertices the vehicle stores; the fence is simplified "
                         f"(only ever made stricter) to fit (default {DEFAULT_MAX_FENCE_ITEMS})")
+    g.add_argument("--video", action="store_true",
+                   help="start video capture after take-off and stop it before the landing, "
+                        "RTL or loiter (MAV_CMD_VIDEO_START_CAPTURE / STOP_CAPTURE)")
+    g.add_argument("--gimbal-pitch-deg", type=float, default=None, metavar="P",
+                   help="point the gimbal after take-off: -90 straight down, 0 ahead "
+                        "(MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW; ArduPilot stores whole degrees)")
+    g.add_argument("--heading", type=_heading, default=None, metavar="track|DEG",
+                   help="heading on the legs: 'track' faces along each leg, a number of "
+                        "degrees (0 north, 90 east) is fixed; PX4 takes it in each waypoint, "
+                        "ArduPilot in a CONDITION_YAW item per waypoint, which counts against "
+                        "--max-items (default: the firmware's own yaw mode)")
     g.add_argument("--format", type=_formats, default=FORMATS,
                    help=f"comma-separated files to write per sortie: {','.join(FORMATS)} "
                         "(default all)")
+
+
+def _heading(text: str) -> str | float:
+    if text.strip().lower() == "track":
+        return "track"
+    try:
+        degrees = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'track' or degrees, got {text!r}") from None
+    if not (math.isfinite(degrees) and 0 <= degrees < 360):
+        raise argparse.ArgumentTypeError(f"expected degrees in [0, 360), got {text!r}")
+    return degrees
 
 
 def _formats(text: str) -> tuple[str, ...]:
@@ -274,9 +356,20 @@ def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
         speed_m_s=_option(args, "speed_m_s", _DEFAULTS.speed_m_s),
         end=_option(args, "end", _DEFAULTS.end),
         firmware=_option(args, "firmware", _DEFAULTS.firmware),
+        video=bool(getattr(args, "video", False)),
+        gimbal_pitch_deg=_gimbal_pitch(args),
+        heading=getattr(args, "heading", None),
     )
     check_ceiling(settings, _option(args, "max_altitude_m", DEFAULT_MAX_ALTITUDE_M))
     return settings
+
+
+def _gimbal_pitch(args: argparse.Namespace) -> float | None:
+    pitch = getattr(args, "gimbal_pitch_deg", None)
+    if pitch is not None and not (math.isfinite(pitch) and -90 <= pitch <= 90):
+        raise UsageError(f"--gimbal-pitch-deg must be between -90 (straight down) and 90, "
+                         f"got {pitch:g}")
+    return pitch
 
 
 def check_ceiling(settings: MissionSettings, ceiling_m: float) -> None:

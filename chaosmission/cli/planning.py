@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from chaosmission.cli.options import exporter_from, seed_warning, settings_from
+from chaosmission.cli.options import exporter_from, option_notes, seed_warning, settings_from
 from chaosmission.field.reader import Field
 from chaosmission.mission.exports import load_fitted_field
 from chaosmission.mission.outputs import check_output_folder, staged_folder, write_path
@@ -55,12 +55,15 @@ def plan_folder(args: argparse.Namespace, out_dir: Path) -> PlannedFolder:
     """Plan ``args.field`` into ``out_dir``; a progress bar on stderr names each stage as
     it runs (on a terminal, unless ``--quiet``). The checks that can refuse the field
     cheaply (options, output folder, grid size, reach on one battery) come first; a
-    guessable ``--seed`` is warned of on stderr."""
+    guessable ``--seed`` is called so."""
     settings = settings_from(args)
     check_output_folder(out_dir)  # before the planning work, not after it
     warning = seed_warning(args)
     if warning:
-        print(f"chaosmission: {warning}", file=sys.stderr)
+        print(warning)
+    if not getattr(args, "quiet", False):
+        for note in option_notes(args):
+            print(note)
     exporter = exporter_from(args)  # refuses bad mission options first
     with StageBar(enabled=not getattr(args, "quiet", False) and sys.stderr.isatty()) as bar:
         bar.stage("load")

@@ -18,6 +18,24 @@ PX4 and ArduPilot read:
   PX4, which reads NaN as "keep the current heading mode" (QGroundControl's
   ``nanUnchanged``; 0 would mean "face north"). ArduPilot Copter ignores that yaw and
   Mission Planner / QGroundControl's ArduPilot editor write 0, so ArduPilot items carry 0.
+
+Payload, when asked for (all in ``MAV_FRAME_MISSION``, as QGroundControl writes them and PX4
+1.15 requires for them):
+
+* ``gimbal_pitch_deg``: MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW after the speed item (param1
+  pitch, param2 yaw 0 = ahead, relative to the vehicle with flags 0, param7 gimbal 0 = the
+  primary). PX4 takes NaN rates as "angle only"; ArduPilot stores pitch, yaw and rates as
+  whole degrees (AP_Mission's int8/int16 fields), so its item carries whole degrees and
+  rates of 0, and reads back the same.
+* ``video``: MAV_CMD_VIDEO_START_CAPTURE (stream 0 = all) after the take-off and the
+  gimbal, MAV_CMD_VIDEO_STOP_CAPTURE just before the end item (landing, RTL or loiter).
+  ArduPilot stores only param1, so the other params are 0.
+* ``heading``: "track" faces each leg's direction, a number of degrees is a fixed heading.
+  PX4 keeps a waypoint's yaw (param4, degrees); ArduCopter drops it (param4 reads back 0)
+  and resets the yaw to its default at each waypoint, so there every waypoint is followed by
+  a MAV_CMD_CONDITION_YAW (param1 degrees, param2 0 = default rate, param3 0 = shortest
+  way, param4 0 = absolute), which ArduPilot runs while it flies to that waypoint. These
+  items count against the vehicle's storage like any other (:func:`count_items`).
 """
 
 from __future__ import annotations
@@ -25,13 +43,20 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, TypeVar
+
+import numpy as np
 
 from chaosmission.core.errors import PlanningError
 from chaosmission.core.items import MAV, MissionItem, degrees_to_e7
 
 Firmware = Literal["px4", "ardupilot"]
 EndAction = Literal["land", "rtl", "loiter"]
+#: How the legs are headed: None leaves it to the firmware's own yaw mode, "track" faces
+#: along each leg, a number is a fixed heading in degrees from north, clockwise.
+Heading = Literal["track"] | float | None
+
+IntOrArray = TypeVar("IntOrArray", int, np.ndarray)
 
 FIRMWARES: tuple[str, ...] = ("px4", "ardupilot")
 END_ACTIONS: tuple[str, ...] = ("land", "rtl", "loiter")
@@ -51,6 +76,9 @@ class MissionSettings:
     speed_m_s: float = 8.0
     end: EndAction = "land"
     firmware: Firmware = "px4"
+    video: bool = False
+    gimbal_pitch_deg: float | None = None
+    heading: Heading = None
 
     def __post_init__(self) -> None:
         if self.firmware not in FIRMWARES:
@@ -61,6 +89,19 @@ class MissionSettings:
             raise PlanningError(f"altitude {self.altitude_m} m: must be a positive number")
         if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
             raise PlanningError(f"speed {self.speed_m_s} m/s: must be a positive number")
+        pitch = self.gimbal_pitch_deg
+        if pitch is not None and not (math.isfinite(pitch) and -90.0 <= pitch <= 90.0):
+            raise PlanningError(f"gimbal pitch {pitch} degrees: must be within -90 (straight "
+                                "down) and 90")
+        heading = self.heading
+        if heading is not None and heading != "track" and not (
+                isinstance(heading, float | int) and math.isfinite(heading)):
+            raise PlanningError(f"heading {heading!r}: expected 'track' or degrees")
+
+    @property
+    def yaw_items(self) -> bool:
+        """Whether every waypoint is followed by a CONDITION_YAW item (ArduPilot's heading)."""
+        return self.heading is not None and self.firmware == "ardupilot"
 
 
 def build_mission(
@@ -83,13 +124,76 @@ def build_mission(
     steps.append(_Step(_RELATIVE, MAV.MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, 0.0, yaw), home_lat,
                        home_lon, settings.altitude_m))
     steps.append(_speed_step(settings.speed_m_s))
-    steps.extend(
-        _Step(_RELATIVE, MAV.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, yaw), lat, lon,
-              settings.altitude_m)
-        for lat, lon in waypoints
-    )
+    if settings.gimbal_pitch_deg is not None:
+        steps.append(_gimbal_step(settings.gimbal_pitch_deg, settings.firmware))
+    if settings.video:
+        steps.append(_plain_step(MAV.MAV_CMD_VIDEO_START_CAPTURE))
+    headings = leg_headings((home_lat, home_lon), waypoints, settings.heading)
+    for (lat, lon), heading in zip(waypoints, headings, strict=True):
+        waypoint_yaw = yaw if heading is None or settings.yaw_items else px4_kept_yaw(heading)
+        steps.append(_Step(_RELATIVE, MAV.MAV_CMD_NAV_WAYPOINT, (0.0, 0.0, 0.0, waypoint_yaw),
+                           lat, lon, settings.altitude_m))
+        if heading is not None and settings.yaw_items:
+            steps.append(_Step(MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_CONDITION_YAW,
+                               (heading, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0))
+    if settings.video:
+        steps.append(_plain_step(MAV.MAV_CMD_VIDEO_STOP_CAPTURE))
     steps.append(_end_step(settings, waypoints[-1], (home_lat, home_lon), yaw))
     return tuple(_to_item(seq, step) for seq, step in enumerate(steps))
+
+
+def leg_headings(start: tuple[float, float], waypoints: Sequence[tuple[float, float]],
+                 heading: Heading) -> list[float | None]:
+    """The heading (degrees from north, clockwise, to 0.01) to fly to each waypoint with:
+    None throughout for the firmware's own, the fixed one, or each leg's direction from the
+    point before it (``start`` before the first; a leg of no length keeps the one before)."""
+    if heading is None:
+        return [None] * len(waypoints)
+    if heading != "track":
+        return [round(float(heading) % 360.0, 2)] * len(waypoints)
+    points = np.array([start, *waypoints], float)
+    lat, lon = points[:, 0], points[:, 1]
+    east = np.diff(lon) * np.cos(np.radians((lat[1:] + lat[:-1]) / 2.0))
+    north = np.diff(lat)
+    bearings = np.round(np.degrees(np.arctan2(east, north)) % 360.0, 2) % 360.0
+    result: list[float | None] = []
+    previous = 0.0
+    for b, moves in zip(bearings, (east != 0) | (north != 0), strict=True):
+        previous = float(b) if moves else previous
+        result.append(previous)
+    return result
+
+
+_F32 = np.float32
+_PX4_TO_RAD = _F32(math.pi) / _F32(180.0)
+_PX4_TO_DEG = _F32(180.0) / _F32(math.pi)
+
+
+def px4_kept_yaw(degrees: float) -> float:
+    """The heading nearest ``degrees`` on the 0.01 degree grid (at most 0.5 degree away)
+    that PX4 hands back unchanged: it stores a waypoint's yaw as float radians
+    (``math::radians`` on a float, mavlink_mission.cpp) and sends back ``math::degrees`` of
+    that, which moves most values by a float's last bit, and read-back compares exactly."""
+    for step in range(51):
+        for candidate in {round(degrees + step * 0.01, 2), round(degrees - step * 0.01, 2)}:
+            value = _F32(candidate % 360.0)
+            if _F32(_F32(value * _PX4_TO_RAD) * _PX4_TO_DEG) == value:
+                return float(value)
+    return round(degrees, 2)  # none kept within half a degree: read-back will say so
+
+
+def _gimbal_step(pitch_deg: float, firmware: str) -> _Step:
+    """DO_GIMBAL_MANAGER_PITCHYAW: pitch, yaw 0 (ahead, vehicle-relative with flags 0)."""
+    if firmware == "ardupilot":  # AP_Mission keeps whole degrees; 0 rates (no NaN in int8)
+        return _Step(MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                     (float(round(pitch_deg)), 0.0, 0.0, 0.0), 0.0, 0.0, 0.0)
+    return _Step(MAV.MAV_FRAME_MISSION, MAV.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW,
+                 (float(pitch_deg), 0.0, math.nan, math.nan), 0.0, 0.0, 0.0)
+
+
+def _plain_step(command: int) -> _Step:
+    """An item without a position or parameters (video stream 0: every stream)."""
+    return _Step(MAV.MAV_FRAME_MISSION, command, _ZEROS, 0.0, 0.0, 0.0)
 
 
 _RELATIVE = MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT
@@ -173,7 +277,10 @@ def _end_step(
                  settings.altitude_m)
 
 
-def count_items(n_waypoints: int, settings: MissionSettings) -> int:
-    """How many mission items a sortie with ``n_waypoints`` takes (home, take-off, speed, end)."""
-    fixed = 3 + (1 if settings.firmware == "ardupilot" else 0)
-    return n_waypoints + fixed
+def count_items(n_waypoints: IntOrArray, settings: MissionSettings) -> IntOrArray:
+    """How many mission items a sortie with ``n_waypoints`` takes: ArduPilot's home,
+    take-off, speed, gimbal, video start and stop, the end, and per waypoint its item and
+    ArduPilot's CONDITION_YAW (``n_waypoints`` may be an array)."""
+    fixed = (3 + (settings.firmware == "ardupilot") + (settings.gimbal_pitch_deg is not None)
+             + 2 * settings.video)
+    return n_waypoints * (2 if settings.yaw_items else 1) + fixed

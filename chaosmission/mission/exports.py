@@ -325,9 +325,8 @@ class Exporter:
     def bundle(self, plan: Plan, sortie: Sortie) -> MissionBundle:
         """Mission, fence and rally items of one sortie."""
         shared = self.fence_and_rally(plan)
-        settings = MissionSettings(self.settings.altitude_m, self.settings.speed_m_s,
-                                   sortie.end_used, self.settings.firmware)
-        mission = build_mission(sortie.waypoints, shared.home, settings)
+        mission = build_mission(sortie.waypoints, shared.home,
+                                replace(self.settings, end=sortie.end_used))
         return MissionBundle(mission, shared.fence, shared.rally, self.settings.firmware,
                              shared.home)
 
@@ -400,7 +399,10 @@ class Exporter:
             },
             "mission": {"altitude_m": self.settings.altitude_m,
                         "speed_m_s": self.settings.speed_m_s, "end": self.settings.end,
-                        "firmware": self.settings.firmware, "formats": list(self.formats)},
+                        "firmware": self.settings.firmware, "formats": list(self.formats),
+                        "video": self.settings.video,
+                        "gimbal_pitch_deg": self.settings.gimbal_pitch_deg,
+                        "heading": self.settings.heading},
             "fence_fit": fence_fit_report(self.fence_fit),
             "vehicle_parameters": parameters_report(patrol_needs(
                 patrol, self.settings, plan.settings.tracking_allowance_m)),

@@ -172,7 +172,6 @@ class _Splitter:
         self.max_time_s = limits.endurance_min * 60.0
         self.model = flight_model(settings)
         self.path_time = cumulative_time(uv, self.model)
-        self.fixed_items = count_items(0, settings)
         self._legs: dict[int, list[Point]] = {}
         self.covered = np.zeros(plan.grid.shape, dtype=bool)
         self.covered_cells = 0
@@ -231,7 +230,8 @@ class _Splitter:
         bound_s = (self.model.takeoff_s(altitude) + self.model.landing_s(altitude)
                    + self.path_time[ends] - self.path_time[start]
                    + (out_m + self.home_gap[ends]) / self.model.cruise_m_s)
-        bound_items = self.fixed_items + self._waypoint_count(len(out) + 1 + ends - start)
+        bound_items = count_items(self._waypoint_count(len(out) + 1 + ends - start),
+                                  self.settings)
         fits = ((bound_m <= budget_left) & (bound_s <= self.max_time_s)
                 & (bound_items <= self.limits.max_items))
         for last in ends[fits][::-1]:
