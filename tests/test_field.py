@@ -241,7 +241,6 @@ def test_px4_sample_plan_with_fence_circle_and_polygons() -> None:
     "name",
     [
         "mavsdk_qgroundcontrol_sample.plan",
-        "mavsdk_qgroundcontrol_sample_with_survey.plan",
         "qgc_PX4SITL-PX4-MultiRotor.plan",
     ],
 )

@@ -74,6 +74,9 @@ def plan_folder(args: argparse.Namespace, out_dir: Path) -> PlannedFolder:
 
         given, fitted, fit, timings = load_fitted_field(
             args.field, getattr(args, "max_fence_items", None), settings, check)
+        if not getattr(args, "quiet", False):
+            for note in given.notes:  # what the reader chose or left out
+                tqdm.write(f"{args.field}: {note}", file=sys.stdout)
         exporter.fence_fit = fit
         with exporter.preview_in_background(), ExitStack() as folder:
             staging: list[Path] = []  # created once there is a path to write, not before

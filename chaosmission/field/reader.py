@@ -1,6 +1,6 @@
 """Field input: the area to patrol, its no-fly zones and home, as read from a file.
 
-Two formats are read, chosen by content rather than by extension (a ``.json`` may hold
+Three formats are read, chosen by content rather than by extension (a ``.json`` may hold
 GeoJSON, a renamed plan is still a plan):
 
 * a GeoJSON FeatureCollection (RFC 7946, positions ``[lon, lat(, alt)]``), features told apart
@@ -11,7 +11,15 @@ GeoJSON, a renamed plan is still a plan):
   ``geoFence.polygons`` and ``geoFence.circles`` with ``inclusion`` true are the geofence
   (exactly one in total), with ``inclusion`` false no-fly zones; ``mission.plannedHomePosition``
   is home. Circles become polygons that are conservative both ways: an inclusion circle's
-  polygon lies inside the circle, an exclusion circle's polygon contains it.
+  polygon lies inside the circle, an exclusion circle's polygon contains it. Without an
+  inclusion fence, a Survey item's polygon or a Corridor Scan's polyline widened by its
+  ``CorridorWidth`` is the geofence; with one, the fence wins (and the notes say so).
+* KML or KMZ (:mod:`chaosmission.field.kml`): Placemarks whose name or ExtendedData ``role``
+  says geofence / nofly / home, as the GeoJSON roles do. Without any role, the largest
+  polygon is the geofence and the polygons inside it are no-fly zones (one that crosses it or
+  lies outside is refused: it could be either). Points not named home and lines (such as
+  the point per waypoint and the flight path of QGroundControl's KML export) are left out,
+  and the field's notes say so.
 
 The reader is the only place where a user's geometry enters the program, so it refuses
 anything it would otherwise have to guess about, with a one-line :class:`FieldError` that
@@ -54,6 +62,7 @@ from shapely.ops import unary_union
 from shapely.validation import explain_validity
 
 from chaosmission.core.errors import FieldError
+from chaosmission.field import kml
 from chaosmission.field.projection import LocalFrame, frame_centred_on
 
 __all__ = ["MAX_FENCE_SIZE_M", "Field", "FieldError", "circle_polygon", "load_field"]
@@ -85,6 +94,8 @@ class Field:
     nofly: tuple[Polygon, ...]
     home: tuple[float, float] | None = None
     home_alt_amsl_m: float | None = None
+    #: What the reader chose or left out, for the output (never a problem: those refuse).
+    notes: tuple[str, ...] = ()
 
 
 def load_field(path: str | os.PathLike[str]) -> Field:
@@ -101,20 +112,24 @@ def load_field(path: str | os.PathLike[str]) -> Field:
     is not a usable field.
     """
     source = str(path)
-    document = _read_json(source)
-    parsed = _parse_document(source, document)
+    try:
+        raw = Path(source).read_bytes()
+    except OSError as exc:
+        raise _error(source, "", f"cannot read the file: {exc.strerror or exc}") from None
+    if kml.is_kmz(raw) or kml.is_kml(raw):
+        parsed = _parse_kml(_Context(source, lon_first=True, kind="KML"),
+                            kml.read_placemarks(source, raw))
+    else:
+        parsed = _parse_document(source, _read_json(source, raw))
     return _checked_field(parsed)
 
 
 # -- reading -------------------------------------------------------------------------------
 
 
-def _read_json(source: str) -> Any:
-    """Parse the file as JSON; every way of failing becomes a FieldError naming the file."""
-    try:
-        raw = Path(source).read_bytes()
-    except OSError as exc:
-        raise _error(source, "", f"cannot read the file: {exc.strerror or exc}") from None
+def _read_json(source: str, raw: bytes) -> Any:
+    """Parse the file's bytes as JSON; every way of failing becomes a FieldError naming the
+    file."""
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -173,16 +188,19 @@ class _Context:
 
     source: str
     lon_first: bool
+    kind: str = ""
 
     @property
     def order(self) -> str:
         """The format's own position order, as the user would write it."""
+        if self.kind == "KML":
+            return "lon,lat"
         return "[lon, lat]" if self.lon_first else "[lat, lon]"
 
     @property
     def format_name(self) -> str:
         """The format's name in messages."""
-        return "GeoJSON" if self.lon_first else "a .plan"
+        return self.kind or ("GeoJSON" if self.lon_first else "a .plan")
 
     def error(self, where: str, problem: str) -> FieldError:
         """Build a FieldError for this file."""
@@ -217,6 +235,7 @@ class _Parsed:
     nofly: list[_Area]
     home: _Home | None
     no_fence_hint: str
+    notes: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -373,12 +392,15 @@ class _Feature:
     geometry: dict[str, Any]
 
 
-def _parse_geojson(ctx: _Context, document: dict[str, Any]) -> _Parsed:
-    """Sort a FeatureCollection's features into fence, no-fly zones and home."""
+def _parse_geojson(ctx: _Context, document: dict[str, Any],
+                   places: list[str] | None = None) -> _Parsed:
+    """Sort a FeatureCollection's features into fence, no-fly zones and home; ``places``
+    name the features where they come from another format (KML's placemarks)."""
     features = document.get("features")
     if not isinstance(features, list):
         raise ctx.error("", 'not GeoJSON: the FeatureCollection has no "features" array')
-    items = [_feature(ctx, index, value) for index, value in enumerate(features)]
+    items = [_feature(ctx, index, value, places[index] if places else None)
+             for index, value in enumerate(features)]
     if not any(item.role for item in items):
         return _parse_roleless(ctx, items)
     fences: list[_Area] = []
@@ -406,8 +428,11 @@ def _missing_role_problem() -> str:
     )
 
 
-def _feature(ctx: _Context, index: int, value: Any) -> _Feature:
+def _feature(ctx: _Context, index: int, value: Any, place: str | None = None) -> _Feature:
     """One feature, its role and its geometry object, structurally checked."""
+    if place is not None:
+        return _Feature(place, _role(ctx, place, value["properties"].get("role")),
+                        value["geometry"])
     where = f"feature {index}"
     if not isinstance(value, dict) or value.get("type") != "Feature":
         kind = _short(value.get("type")) if isinstance(value, dict) else _json_kind(value)
@@ -511,6 +536,92 @@ def _home_point(ctx: _Context, item: _Feature) -> _Home:
     return _Home(item.where, lon, lat, alt)
 
 
+# -- KML / KMZ ------------------------------------------------------------------------------
+
+
+def _parse_kml(ctx: _Context, placemarks: list[kml.Placemark]) -> _Parsed:
+    """Placemarks as GeoJSON features (roles from names or ExtendedData, or, without any,
+    from the polygons' sizes), read with the GeoJSON rules; points and lines without a
+    role are left out and said so."""
+    features: list[dict[str, Any]] = []
+    places: list[str] = []
+    if any(p.role for p in placemarks):
+        for placemark in placemarks:
+            geometry = _kml_geometry(placemark, placemark.role)
+            if geometry is not None:
+                features.append({"type": "Feature", "geometry": geometry,
+                                 "properties": {"role": placemark.role}})
+                places.append(placemark.where)
+    else:
+        features, places = _kml_by_size(ctx, placemarks)
+        if not features:
+            raise ctx.error("", "no geofence: the KML holds no polygon")
+    parsed = _parse_geojson(ctx, {"type": "FeatureCollection", "features": features}, places)
+    hint = 'no geofence: no Placemark is named or has the ExtendedData role "geofence"'
+    return _Parsed(ctx, parsed.fences, parsed.nofly, parsed.home, hint, _kml_notes(placemarks))
+
+
+def _kml_geometry(placemark: kml.Placemark, role: str | None) -> dict[str, Any] | None:
+    """The placemark's geometry for its role: its polygons (a MultiPolygon if several), a
+    home's point; None for what is left out (points and lines without a role). A role on
+    the wrong kind of geometry is passed on, for the GeoJSON rules to refuse by name."""
+    polygons = [g.coordinates for g in placemark.geometries if g.kind == "Polygon"]
+    points = [g.coordinates for g in placemark.geometries if g.kind == "Point"]
+    lines = [g.coordinates for g in placemark.geometries if g.kind == "LineString"]
+    if polygons and not (role == "home" and points):
+        if len(polygons) == 1:
+            return {"type": "Polygon", "coordinates": polygons[0]}
+        return {"type": "MultiPolygon", "coordinates": polygons}
+    if role is None:
+        return None
+    if points:
+        return ({"type": "Point", "coordinates": points[0]} if len(points) == 1 else
+                {"type": "MultiPoint", "coordinates": points})
+    return {"type": "LineString", "coordinates": lines[0]} if lines else None
+
+
+def _kml_by_size(ctx: _Context, placemarks: list[kml.Placemark]
+                 ) -> tuple[list[dict[str, Any]], list[str]]:
+    """Without roles: the largest polygon is the geofence, the polygons inside it no-fly
+    zones; one that crosses it or lies outside it could be either, and is refused."""
+    found = [(p, g.coordinates) for p in placemarks for g in p.geometries if g.kind == "Polygon"]
+    if not found:
+        return [], []
+    shapes = [Polygon(_polygon_rings(ctx, p.where, rings)[0].points) for p, rings in found]
+    frame = frame_centred_on(unary_union(shapes).envelope)
+    areas = [frame.geometry_to_local(shape).area for shape in shapes]
+    largest = int(np.argmax(areas))
+    fence, fence_where = shapes[largest], found[largest][0].where
+    features, places = [], []
+    for k, ((placemark, rings), shape) in enumerate(zip(found, shapes, strict=True)):
+        role = "geofence" if k == largest else "nofly"
+        if k != largest and not fence.contains(shape):
+            how = "crosses" if fence.intersects(shape) else "lies outside"
+            raise ctx.error(placemark.where, (
+                f"a polygon without a role that {how} the geofence ({fence_where}, the largest "
+                "polygon) could be either; name it (or give it the ExtendedData role) "
+                "geofence or nofly"))
+        features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": rings},
+                         "properties": {"role": role}})
+        places.append(placemark.where)
+    return features, places
+
+
+def _kml_notes(placemarks: list[kml.Placemark]) -> tuple[str, ...]:
+    """Say what was left out: points not named home, lines."""
+    points = sum(1 for p in placemarks if p.role is None
+                 for g in p.geometries if g.kind == "Point")
+    lines = sum(1 for p in placemarks if p.role is None
+                for g in p.geometries if g.kind == "LineString")
+    notes = []
+    if points:
+        notes.append(f"left out {points} point(s) not named home (QGroundControl's KML export "
+                     "writes one per waypoint); name the take-off point home to use it")
+    if lines:
+        notes.append(f"left out {lines} line(s) (a flight path is not part of a field)")
+    return tuple(notes)
+
+
 # -- QGroundControl .plan ---------------------------------------------------------------------
 
 
@@ -529,8 +640,63 @@ def _parse_plan(ctx: _Context, document: dict[str, Any]) -> _Parsed:
     if home_value is not None:
         lon, lat, alt = _position(ctx, "mission.plannedHomePosition", home_value)
         home = _Home("mission.plannedHomePosition", lon, lat, alt)
-    hint = "no geofence: the plan's geoFence has no inclusion polygon or circle"
-    return _Parsed(ctx, fences, nofly, home, hint)
+    areas = _plan_survey_areas(ctx, mission) if isinstance(mission, dict) else []
+    notes: tuple[str, ...] = ()
+    if areas and fences:
+        notes = (f"the plan's inclusion fence ({fences[0].where}) is the geofence; "
+                 f"{_listed(a.where for a in areas)} {_are(areas)} not used",)
+    elif areas:
+        fences = areas
+        notes = (f"the geofence is {_listed(a.where for a in areas)}",)
+    hint = ("no geofence: the plan's geoFence has no inclusion polygon or circle and its "
+            "mission no Survey or Corridor Scan")
+    return _Parsed(ctx, fences, nofly, home, hint, notes)
+
+
+def _listed(names: Any) -> str:
+    return ", ".join(names)
+
+
+def _are(items: list[Any]) -> str:
+    return "is" if len(items) == 1 else "are"
+
+
+def _plan_survey_areas(ctx: _Context, mission: dict[str, Any]) -> list[_Area]:
+    """The areas of a plan's Survey items (their polygon) and Corridor Scans (their polyline
+    widened by ``CorridorWidth``, half on each side, square ends and mitred corners, as
+    QGroundControl draws it)."""
+    items = mission.get("items")
+    areas = []
+    for index, item in enumerate(items if isinstance(items, list) else []):
+        if not isinstance(item, dict) or item.get("type") != "ComplexItem":
+            continue
+        kind = item.get("complexItemType")
+        if kind == "survey":
+            where = f"the Survey area of mission item {index}"
+            areas.append(_Area(where, Polygon(_ring(ctx, where, item.get("polygon")).points)))
+        elif kind == "CorridorScan":
+            where = f"the Corridor Scan of mission item {index}"
+            areas.append(_Area(where, _corridor(ctx, where, item)))
+    return areas
+
+
+def _corridor(ctx: _Context, where: str, item: dict[str, Any]) -> Polygon:
+    """A Corridor Scan's area: its polyline buffered by half its width in local metres."""
+    width = item.get("CorridorWidth")
+    if not _is_number(width) or width <= 0:
+        raise ctx.error(where, f"CorridorWidth must be a positive number of metres, got "
+                               f"{_short(width)}")
+    line = item.get("polyline")
+    if not isinstance(line, list) or len(line) < 2:
+        raise ctx.error(where, "expected a polyline of at least 2 [lat, lon] positions")
+    points = [_position(ctx, f"{where}, vertex {k}", value)[:2] for k, value in enumerate(line)]
+    path = shapely.LineString(points)
+    if path.length == 0:
+        raise ctx.error(where, "the polyline has no length")
+    frame = frame_centred_on(path)
+    area = frame.geometry_to_local(path).buffer(float(width) / 2.0, cap_style="flat",
+                                                join_style="mitre")
+    return orient(Polygon(frame.geometry_to_geo(area).exterior), 1.0)
 
 
 def _check_plan_fence_version(ctx: _Context, fence: dict[str, Any]) -> None:
@@ -621,7 +787,7 @@ def _checked_field(parsed: _Parsed) -> Field:
     nofly = parsed.nofly + holes
     _check_free_area(ctx, frame, fence_area, nofly)
     if parsed.home is not None:
-        _check_home(ctx, frame, fence, nofly, parsed.home)
+        _check_home(ctx, frame, fence_area, nofly, parsed.home)
     home = parsed.home
     return Field(
         source=ctx.source,
@@ -629,6 +795,7 @@ def _checked_field(parsed: _Parsed) -> Field:
         nofly=tuple(orient(area.polygon, 1.0) for area in nofly),
         home=(home.lon, home.lat) if home is not None else None,
         home_alt_amsl_m=home.alt if home is not None else None,
+        notes=parsed.notes,
     )
 
 
@@ -719,13 +886,18 @@ def _check_free_area(ctx: _Context, frame: LocalFrame, fence: _Area, nofly: list
 
 
 def _check_home(
-    ctx: _Context, frame: LocalFrame, fence: Polygon, nofly: list[_Area], home: _Home
+    ctx: _Context, frame: LocalFrame, fence_area: _Area, nofly: list[_Area], home: _Home
 ) -> None:
     """Home must lie strictly inside the free area: take-off and return happen there."""
+    fence = fence_area.polygon
     point = Point(home.lon, home.lat)
     at = f"home ({home.lon:.7f}, {home.lat:.7f})"
     if not fence.contains(point):
         distance_m = frame.geometry_to_local(point).distance(frame.geometry_to_local(fence))
+        if fence_area.where.startswith("the "):  # a Survey or Corridor Scan area
+            raise ctx.error(home.where, f"{at} is {distance_m:.0f} m outside the geofence, "
+                                        f"{fence_area.where}; move the planned home into it, "
+                                        "or draw an inclusion fence around both")
         raise ctx.error(home.where, f"{at} is outside the geofence ({distance_m:.0f} m from it)")
     for area in nofly:
         if area.polygon.intersects(point):
