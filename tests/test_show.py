@@ -64,3 +64,17 @@ def test_what_is_not_a_plan_is_a_one_line_error(tmp_path, capsys):
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 3 and all(e.startswith("chaosmission: ") for e in errors)
     assert "no report.json" in errors[1]
+
+
+def test_a_sortie_adding_almost_nothing_is_named_in_the_summary(folder, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    report = json.loads((copy / "report.json").read_text())
+    report["sorties"][-1]["coverage_added"] = 0.001
+    (copy / "report.json").write_text(json.dumps(report))
+    assert main(["show", str(copy)]) == 0
+    text = capsys.readouterr().out
+    last = report["sorties"][-1]
+    assert f"  sortie {last['sortie']} adds 0.1% in {last['flight_time_s'] / 60:.1f} min: " in text

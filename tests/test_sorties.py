@@ -127,3 +127,31 @@ def test_coverage_after_the_last_sortie_is_that_of_the_whole_flown_path():
     assert patrol.coverage_after[-1] == pytest.approx(exact, abs=1e-4)
     added = sum(s.coverage_added for s in patrol.sorties)
     assert added == pytest.approx(patrol.coverage_after[-1])
+
+
+@pytest.mark.parametrize(("name", "seed"), [("farm", 5), ("farm", 7), ("lshape", 5)])
+def test_sorties_are_even_and_as_few_as_the_greedy_split(name, seed):
+    """Sortie by sortie the longest run that fits gave 19.8, 19.9 and 10.4 min on the farm
+    (seed 5): the last one a stub. The same number, evened out, fly within a tenth."""
+    from chaosmission.mission.sorties import _Splitter
+    from tests.conftest import MISSIONS
+
+    plan = plan_field(str(MISSIONS / f"{name}.geojson"),
+                      PlanSettings(seed=seed, score_predictability=False,
+                                   tracking_allowance_m=3.0))
+    limits, mission = SortieLimits(), MissionSettings()
+    patrol = plan_sorties(plan, limits, mission)
+    greedy = _Splitter(plan, limits, mission)._ends(0, limits.endurance_min * 60)
+    assert len(patrol.sorties) == len(greedy) >= 3
+    times = [s.flight_time_s for s in patrol.sorties]
+    assert min(times) >= 0.9 * max(times), times
+    _check_patrol(plan, patrol, limits)
+
+
+def test_a_sortie_adding_almost_nothing_is_named():
+    from chaosmission.mission.sorties import meagre, meagre_note
+
+    assert meagre([0.4, 0.3, 0.05]) == [3] and meagre([0.4, 0.3, 0.2]) == [] and meagre([0.1]) == []
+    assert meagre_note([0.4, 0.3, 0.05], [1190.0, 1180.0, 306.0]) == (
+        "sortie 3 adds 5.0% in 5.1 min: less than a quarter of the 25.0% a sortie adds on "
+        "average (it flies over ground the others have seen)")

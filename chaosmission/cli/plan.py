@@ -7,6 +7,7 @@ from pathlib import Path
 
 from chaosmission.cli.options import add_mission_options, add_plan_options
 from chaosmission.cli.planning import PlannedFolder, plan_folder
+from chaosmission.mission.sorties import meagre_note
 
 
 def run(args: argparse.Namespace) -> int:
@@ -22,6 +23,10 @@ def run(args: argparse.Namespace) -> int:
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")
+    note = meagre_note([s.coverage_added for s in planned.patrol.sorties],
+                       [s.flight_time_s for s in planned.patrol.sorties])
+    if note:
+        print(note)
     if not args.quiet:
         print(f"altitudes are above the take-off point (home), not above the ground under "
               f"the path: flight {args.altitude_m:g} m, ceiling {args.max_altitude_m:g} m")

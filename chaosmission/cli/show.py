@@ -26,6 +26,7 @@ from chaosmission.mission.preflight import (
     parameters_report,
 )
 from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.mission.sorties import meagre_note
 from chaosmission.planning.predictability import CORRIDOR_NOTE_SHARE
 
 
@@ -165,6 +166,10 @@ def folder_text(summary: dict[str, Any]) -> str:
             f"{_percent(s['coverage_added']):>7} {_percent(s['coverage_after']):>8}"
             for s in summary["sorties"]
         ]
+        note = meagre_note([s["coverage_added"] for s in summary["sorties"]],
+                           [s["flight_time_s"] for s in summary["sorties"]])
+        if note:
+            lines.append(f"  {note}")
     else:
         lines.append("  no sorties in this folder's report")
     lines += parameter_lines(summary["vehicle_parameters"], (summary["mission"] or {}).get(

@@ -50,6 +50,14 @@ from chaosmission.planning.safety import GateResult
 #   20-30 % left for wind, a go-around and battery ageing.
 DEFAULT_MAX_ITEMS = 500
 DEFAULT_ENDURANCE_MIN = 20.0
+# Evening out the sorties: the last few share what is left over (the ones before are full
+# already) under a battery time cap this many times their mean, the first that fits them in
+# as many sorties (a cap below the mean never does but for the legs home).
+BALANCE_TAIL = 6
+BALANCE_STEPS = (1.005, 1.01, 1.02, 1.04, 1.08)
+# A sortie that adds less than this share of the patrol's mean coverage per sortie adds
+# almost nothing, and the summary names it.
+MEAGRE_SHARE = 0.25
 
 
 class SortieError(PlanningError):
@@ -139,6 +147,26 @@ class Patrol:
         return [s.coverage_after for s in self.sorties]
 
 
+def meagre(added: list[float], share: float = MEAGRE_SHARE) -> list[int]:
+    """The 1-based numbers of the sorties that add less than ``share`` of the mean coverage
+    a sortie adds: those that spend a battery for almost nothing."""
+    if len(added) < 2:
+        return []
+    mean = sum(added) / len(added)
+    return [k for k, value in enumerate(added, start=1) if value < share * mean]
+
+
+def meagre_note(added: list[float], seconds: list[float]) -> str | None:
+    """The line that names the sorties adding almost nothing (see :func:`meagre`), if any."""
+    numbers = meagre(added)
+    if not numbers:
+        return None
+    each = ", ".join(f"sortie {k} adds {added[k - 1]:.1%} in {seconds[k - 1] / 60:.1f} min"
+                     for k in numbers)
+    return (f"{each}: less than a quarter of the {sum(added) / len(added):.1%} a sortie adds "
+            "on average (it flies over ground the others have seen)")
+
+
 def plan_sorties(plan: Plan, limits: SortieLimits | None = None,
                  settings: MissionSettings | None = None) -> Patrol:
     """Split ``plan.path`` into sorties within ``limits``, flown as ``settings`` say."""
@@ -187,6 +215,52 @@ class _Splitter:
         return self._legs[index]
 
     def run(self) -> Patrol:
+        """The patrol: without a distance budget, the greedy split's ends evened out
+        (:meth:`_balanced`) and built; with one, greedily as far as the budget goes."""
+        if self.limits.budget_km is not None:
+            return self._greedy()
+        ends = self._balanced(self._ends(0, self.max_time_s))
+        sorties = tuple(self._build(k + 1, start, last) for k, (start, last) in enumerate(ends))
+        return Patrol(sorties, tuple(self.plan.grid.to_local(*self.home)), self.home_source,
+                      "path end", len(self.uv))
+
+    def _ends(self, start: int, cap_s: float,
+              most: int | None = None) -> list[tuple[int, int]]:
+        """The (first, last) path indices of each sortie from ``start`` to the path's end,
+        each the longest run that fits ``cap_s`` seconds; it stops once there are more
+        than ``most``."""
+        ends: list[tuple[int, int]] = []
+        while start < len(self.uv) and (most is None or len(ends) <= most):
+            last = self._longest_run(start, math.inf, first=not ends, cap_s=cap_s)
+            ends.append((start, int(last)))
+            start = int(last) + 1
+        return ends
+
+    def _balanced(self, ends: list[tuple[int, int]]) -> list[tuple[int, int]]:
+        """The same number of sorties with the last ones (:data:`BALANCE_TAIL`) evened out,
+        so that the last one is no stub after full ones: the greedy split of what they fly
+        again, under battery time caps just above their mean (:data:`BALANCE_STEPS`), the
+        first that takes no more sorties. The sorties before are full and stay as they are."""
+        if len(ends) < 2:
+            return ends
+        tail = min(len(ends), BALANCE_TAIL)
+        start = ends[-tail][0]
+        times = [self._seconds(self._polyline(self._leg_out(first), first, last),
+                               self._sized_end) for first, last in ends[-tail:]]
+        mean = sum(times) / tail
+        for step in BALANCE_STEPS:
+            cap = mean * step
+            if cap >= max(times):
+                break
+            try:
+                split = self._ends(start, cap, most=tail)
+            except SortieError:  # a waypoint out of reach at this cap
+                continue
+            if len(split) <= tail:
+                return ends[:-tail] + split
+        return ends
+
+    def _greedy(self) -> Patrol:
         sorties: list[Sortie] = []
         start, flown_m, stopped_by = 0, 0.0, "path end"
         while start < len(self.uv):
@@ -218,8 +292,11 @@ class _Splitter:
         return self.model.sortie_time(np.array(polyline, float), self.settings.altitude_m,
                                       end_used).total_s
 
-    def _longest_run(self, start: int, budget_left: float, first: bool) -> int | None:
-        """The last path index of the longest run from ``start`` that fits; None: budget."""
+    def _longest_run(self, start: int, budget_left: float, first: bool,
+                     cap_s: float | None = None) -> int | None:
+        """The last path index of the longest run from ``start`` that fits ``cap_s`` seconds
+        (the endurance by default); None: budget."""
+        cap_s = self.max_time_s if cap_s is None else cap_s
         out = self._leg_out(start)
         head = [self.home, *out, tuple(self.uv[start])]
         out_m = path_length(head)
@@ -232,12 +309,12 @@ class _Splitter:
                    + (out_m + self.home_gap[ends]) / self.model.cruise_m_s)
         bound_items = count_items(self._waypoint_count(len(out) + 1 + ends - start),
                                   self.settings)
-        fits = ((bound_m <= budget_left) & (bound_s <= self.max_time_s)
+        fits = ((bound_m <= budget_left) & (bound_s <= cap_s)
                 & (bound_items <= self.limits.max_items))
         for last in ends[fits][::-1]:
             polyline = self._polyline(out, start, int(last))
             if (path_length(polyline) <= budget_left
-                    and self._seconds(polyline, self._sized_end) <= self.max_time_s
+                    and self._seconds(polyline, self._sized_end) <= cap_s
                     and self._sortie_items(out, start, int(last)) <= self.limits.max_items):
                 return int(last)
         return self._refuse(start, out, budget_left, first)
