@@ -75,3 +75,9 @@ class ItemBar:
     def __exit__(self, *_exc: object) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+def duration_text(seconds: float) -> str:
+    """Flight time as an operator reads it: ``48 min``, ``1 h 50 min``."""
+    minutes = round(seconds / 60.0)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"

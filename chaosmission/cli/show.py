@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from chaosmission.cli.printing import duration_text
 from chaosmission.core.errors import FieldError
 from chaosmission.field.fence import fence_shapes
 from chaosmission.mission.preflight import (
@@ -26,6 +27,7 @@ from chaosmission.mission.preflight import (
     parameters_report,
 )
 from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.mission.sorties import meagre_note
 from chaosmission.planning.predictability import CORRIDOR_NOTE_SHARE
 
 
@@ -39,6 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="a `chaosmission plan` output folder or a .plan file")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object instead of text")
+    parser.add_argument("--show-seed", action="store_true",
+                        help="include a plan folder's seed, which regenerates the whole patrol "
+                             "(left out by default, so that a terminal log does not give it "
+                             "away; report.json holds it)")
     parser.set_defaults(run=run)
 
 
@@ -47,6 +53,8 @@ def run(args: argparse.Namespace) -> int:
     target = Path(args.target)
     if target.is_dir():
         summary = folder_summary(target)
+        if not args.show_seed:
+            summary["seed"] = None
         text = folder_text(summary)
     elif target.is_file():
         summary = plan_file_summary(target)
@@ -125,8 +133,8 @@ def predictability_text(score: dict[str, Any]) -> str:
 def folder_text(summary: dict[str, Any]) -> str:
     """The folder summary as a few lines and a table of sorties."""
     path, patrol = summary["path"], summary["patrol"]
-    lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, "
-             f"seed {summary['seed']}"]
+    seed = "seed hidden (--show-seed)" if summary["seed"] is None else f"seed {summary['seed']}"
+    lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, {seed}"]
     if path.get("path_length_m") is not None:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
@@ -159,8 +167,9 @@ def folder_text(summary: dict[str, Any]) -> str:
     if patrol:
         plural = "" if patrol["sorties"] == 1 else "s"
         lines.append(f"  patrol: {patrol['sorties']} sortie{plural}, {patrol['items']} items, "
-                     f"{patrol['length_m'] / 1000:.1f} km, {_duration(patrol['flight_time_s'])} "
-                     f"in the air; home: {patrol['home']}; stopped by {patrol['stopped_by']}")
+                     f"{patrol['length_m'] / 1000:.1f} km, "
+                     f"{duration_text(patrol['flight_time_s'])} in the air; "
+                     f"home: {patrol['home']}; stopped by {patrol['stopped_by']}")
     if summary["sorties"]:
         lines.append(f"  {'sortie':>6} {'items':>6} {'km':>7} {'min':>6} {'end':>7} "
                      f"{'+cover':>7} {'covered':>8}")
@@ -170,6 +179,10 @@ def folder_text(summary: dict[str, Any]) -> str:
             f"{_percent(s['coverage_added']):>7} {_percent(s['coverage_after']):>8}"
             for s in summary["sorties"]
         ]
+        note = meagre_note([s["coverage_added"] for s in summary["sorties"]],
+                           [s["flight_time_s"] for s in summary["sorties"]])
+        if note:
+            lines.append(f"  {note}")
     else:
         lines.append("  no sorties in this folder's report")
     lines += parameter_lines(summary["vehicle_parameters"], (summary["mission"] or {}).get(
@@ -228,7 +241,7 @@ def plan_file_text(summary: dict[str, Any]) -> str:
         f"  home: lat {lat:.7f}, lon {lon:.7f}, {alt:g} m AMSL",
         f"  mission: {summary['items']} items, {summary['positions']} positions, "
         f"{summary['length_m'] / 1000:.2f} km, ends with {summary['end']}",
-        f"  estimated flight time: {_duration(summary['flight_time_s'])} at "
+        f"  estimated flight time: {duration_text(summary['flight_time_s'])} at "
         f"{summary['speed_m_s']:g} m/s and {summary['altitude_m']:g} m, arming to disarming, "
         f"as {summary['firmware']} flies it with default parameters (take-off "
         f"{summary['takeoff_s']:.0f} s, landing {summary['landing_s']:.0f} s)",
@@ -241,7 +254,3 @@ def plan_file_text(summary: dict[str, Any]) -> str:
 def _percent(fraction: float | None) -> str:
     return "-" if fraction is None else f"{fraction:.1%}"
 
-
-def _duration(seconds: float) -> str:
-    minutes = round(seconds / 60.0)
-    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"

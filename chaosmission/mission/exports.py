@@ -145,12 +145,15 @@ def fit_field_for_vehicle(field: Field, max_fence_items: int | None,
 
 
 def load_fitted_field(path: str | os.PathLike[str], max_fence_items: int | None,
-                      settings: PlanSettings
+                      settings: PlanSettings, check: Callable[[Field], None] | None = None
                       ) -> tuple[Field, Field, FieldFit, dict[str, float]]:
     """Load a field file and fit it to the vehicle: (the field as given, the fitted field,
-    the fit, how long each step took in s)."""
+    the fit, how long each step took in s). ``check(field)`` runs between the two, so that
+    a field that cannot be planned is refused before the fit's work."""
     start = time.perf_counter()
     field = load_field(path)
+    if check is not None:
+        check(field)
     loaded = time.perf_counter()
     fitted, fit = fit_field_for_vehicle(field, max_fence_items, settings)
     return field, fitted, fit, {"load": loaded - start, "fit_fence": time.perf_counter() - loaded}
@@ -322,9 +325,8 @@ class Exporter:
     def bundle(self, plan: Plan, sortie: Sortie) -> MissionBundle:
         """Mission, fence and rally items of one sortie."""
         shared = self.fence_and_rally(plan)
-        settings = MissionSettings(self.settings.altitude_m, self.settings.speed_m_s,
-                                   sortie.end_used, self.settings.firmware)
-        mission = build_mission(sortie.waypoints, shared.home, settings)
+        mission = build_mission(sortie.waypoints, shared.home,
+                                replace(self.settings, end=sortie.end_used))
         return MissionBundle(mission, shared.fence, shared.rally, self.settings.firmware,
                              shared.home)
 
@@ -398,7 +400,10 @@ class Exporter:
             },
             "mission": {"altitude_m": self.settings.altitude_m,
                         "speed_m_s": self.settings.speed_m_s, "end": self.settings.end,
-                        "firmware": self.settings.firmware, "formats": list(self.formats)},
+                        "firmware": self.settings.firmware, "formats": list(self.formats),
+                        "video": self.settings.video,
+                        "gimbal_pitch_deg": self.settings.gimbal_pitch_deg,
+                        "heading": self.settings.heading},
             "fence_fit": fence_fit_report(self.fence_fit),
             "vehicle_parameters": parameters_report(patrol_needs(
                 patrol, self.settings, plan.settings.tracking_allowance_m)),
