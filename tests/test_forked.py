@@ -142,8 +142,8 @@ from chaosmission.cli.main import main
 pipeline.pooled_score = lambda *args, **kwargs: 1 / 0
 stderr = io.StringIO()
 with contextlib.redirect_stderr(stderr):
-    code = main(["plan", "missions/farm.geojson", "--seed", "3",
-                 "--out", {str(tmp_path / "out")!r}])
+    code = main(["plan", "missions/farm.geojson", "--seed", str(2 ** 100 + 3),
+                 "--until-coverage", "0.3", "--out", {str(tmp_path / "out")!r}])
 print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
 """)
     assert out == ("70 chaosmission: internal error (RuntimeError: predictability score: "

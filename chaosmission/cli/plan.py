@@ -25,14 +25,15 @@ def run(args: argparse.Namespace) -> int:
             print(f"coverage counts what the camera can reach from the flyable area: "
                   f"{plan.reach.reach_area_m2:.0f} m2, {plan.reach.reach_share:.1%} of the "
                   f"{plan.reach.field_area_m2:.0f} m2 free field (fence minus no-fly zones)")
-    if plan.unreachable_pieces:
-        print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
-              "pocket(s) that the margins cut off from the rest (no safe way in)")
-    note = meagre_note([s.coverage_added for s in planned.patrol.sorties],
-                       [s.flight_time_s for s in planned.patrol.sorties])
-    if note:
-        print(note)
     if not args.quiet:
+        if plan.unreachable_pieces:
+            print(f"left out {plan.unreachable_m2:.0f} m2 of free area in "
+                  f"{plan.unreachable_pieces} pocket(s) that the margins cut off from the rest "
+                  "(no safe way in)")
+        note = meagre_note([s.coverage_added for s in planned.patrol.sorties],
+                           [s.flight_time_s for s in planned.patrol.sorties])
+        if note:
+            print(note)
         print(f"altitudes are above the take-off point (home), not above the ground under "
               f"the path: flight {args.altitude_m:g} m, ceiling {args.max_altitude_m:g} m")
         print(f"wrote {out}")

@@ -226,7 +226,7 @@ class _Splitter:
         ends = self._balanced(self._ends(0, self.max_time_s))
         sorties = tuple(self._build(k + 1, start, last) for k, (start, last) in enumerate(ends))
         return Patrol(sorties, tuple(self.plan.grid.to_local(*self.home)), self.home_source,
-                      "path end", len(self.uv))
+                      "path end", len(self.uv), self._shares())
 
     def _ends(self, start: int, cap_s: float,
               most: int | None = None) -> list[tuple[int, int]]:
@@ -277,9 +277,13 @@ class _Splitter:
             sorties.append(sortie)
             flown_m += sortie.length_m
             start = last + 1
-        shares = None if self.plan.reach is None else self.plan.reach.shares(self.covered)
         return Patrol(tuple(sorties), tuple(self.plan.grid.to_local(*self.home)),
-                      self.home_source, stopped_by, len(self.uv), shares)
+                      self.home_source, stopped_by, len(self.uv), self._shares())
+
+    def _shares(self) -> tuple[float, float, float] | None:
+        """What the sorties' tracks saw, as shares of R, of the free field and of the field
+        inside the margins (none for a plan without R)."""
+        return None if self.plan.reach is None else self.plan.reach.shares(self.covered)
 
     def _budget_left(self, flown_m: float) -> float:
         if self.limits.budget_km is None:
