@@ -36,6 +36,15 @@ def _home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+def _wind(text: str) -> tuple[float, float]:
+    try:
+        speed, direction = (float(p) for p in text.split("@"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"wind {text!r} is not SPEED@FROM_DEG (m/s, degrees it blows from)") from None
+    return speed, direction
+
+
 def _fraction(text: str) -> float:
     value = float(text)
     if not 0.0 <= value <= 1.0:
@@ -73,6 +82,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                          default="report", help="on a geofence breach: log it, or log and RTL")
     vehicle.add_argument("--mission-end", choices=[m.value for m in MissionEnd], default="hold",
                          help="after a mission without LAND/RTL: hold, land or RTL")
+    world = parser.add_argument_group("world (apart from the firmware)")
+    world.add_argument("--battery", type=float, default=100.0, metavar="PCT",
+                       help="battery charge at start in percent (default 100; -1: none "
+                       "reported), drained while armed")
+    world.add_argument("--battery-endurance-min", type=float, default=20.0, metavar="MIN",
+                       help="minutes of flight a full battery lasts (default 20)")
+    world.add_argument("--no-fix", action="store_true", help="no GPS fix (and no position)")
+    world.add_argument("--wind", type=_wind, default=None, metavar="SPEED@FROM_DEG",
+                       help="wind: m/s and the direction it blows from (default calm)")
+    world.add_argument("--max-airspeed", type=float, default=12.0, metavar="M_S",
+                       help="fastest airspeed, which limits ground speed into the wind "
+                       "(default 12)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-in", type=_fraction, default=0.0,
                         help="fraction of received messages to drop")
@@ -126,6 +147,11 @@ def config_from_args(args: argparse.Namespace) -> VehicleConfig:
         log_path=args.log,
         track_path=args.track,
         faults=faults,
+        battery_percent=None if args.battery < 0 else args.battery,
+        battery_endurance_min=args.battery_endurance_min,
+        gps_fix=not args.no_fix,
+        wind=args.wind,
+        max_airspeed=args.max_airspeed,
     )
 
 

@@ -90,6 +90,13 @@ class VehicleConfig:
     how long an upload waits for a requested item before asking again (the spec's 250 ms;
     it grows on a link measured to be slower). Keep it below the uploader's own timeout.
     ``params`` overrides the flavour's default parameter values (firmware units).
+
+    The world around the vehicle is set apart from its firmware: ``home`` is also where it
+    stands at start (an autopilot's home is where it is armed). ``battery_percent`` is its
+    charge at start (None: it reports none), drained while armed so that a full battery
+    lasts ``battery_endurance_min``; ``gps_fix`` False gives it no fix (and no position);
+    ``wind`` is (m/s, degrees it blows from): the vehicle holds its ground speed where its
+    ``max_airspeed`` allows, and slows down where it does not (upwind, across a strong wind).
     """
 
     url: str = DEFAULT_URL
@@ -111,6 +118,11 @@ class VehicleConfig:
     track_path: str | None = None
     faults: FaultConfig = field(default_factory=FaultConfig)
     params: dict[str, float] = field(default_factory=dict)
+    battery_percent: float | None = 100.0
+    battery_endurance_min: float = 20.0
+    gps_fix: bool = True
+    wind: tuple[float, float] | None = None
+    max_airspeed: float = 12.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "flavour", Flavour(self.flavour))
@@ -128,6 +140,12 @@ class VehicleConfig:
             raise SimulatorError(f"capacity {self.capacity} must not be negative")
         if self.track_path and not Path(self.track_path).resolve().parent.is_dir():
             raise SimulatorError(f"cannot write the track {self.track_path}: no such directory")
+        if self.battery_percent is not None and not 0.0 <= self.battery_percent <= 100.0:
+            raise SimulatorError(f"battery {self.battery_percent} % is not in 0..100")
+        if not self.battery_endurance_min > 0 or not self.max_airspeed > 0:
+            raise SimulatorError("battery endurance and maximum airspeed must be positive")
+        if self.wind is not None and not (self.wind[0] >= 0 and abs(self.wind[1]) < 1e9):
+            raise SimulatorError(f"wind {self.wind} is not (m/s >= 0, degrees it blows from)")
         lat, lon, _alt = self.home
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise SimulatorError(f"home {self.home} is not a valid latitude/longitude")

@@ -171,8 +171,11 @@ class Flight:
     _outside_fence: bool = False
     _item_active: bool = False
     _clock: MissionClock | None = None
+    #: Charge left in percent (None: the vehicle has no battery monitor).
+    battery: float | None = None
 
     def __post_init__(self) -> None:
+        self.battery = self.config.battery_percent
         lat, lon, _alt = self.config.home
         self.frame = LocalFrame(lon0=lon, lat0=lat)
         self.body = Body(speed=self.config.speed, climb_rate=self.config.climb_rate)
@@ -366,8 +369,8 @@ class Flight:
             goals = self._takeoff_item_goals(item)
         else:
             x, y = self.local(item)
-            goals = [Goal(x, y, self.relative_alt(item), label=f"item {item.seq}",
-                          duration_s=self._leg_s(item))]
+            goals = [self._windy(Goal(x, y, self.relative_alt(item), label=f"item {item.seq}",
+                                      duration_s=self._leg_s(item)))]
             if command == MAV.MAV_CMD_NAV_LOITER_UNLIM:
                 goals[-1].on_done = lambda: self._item_reached(item)
                 return [*goals, Goal(label=f"item {item.seq} hold")]
@@ -377,16 +380,18 @@ class Flight:
         return goals
 
     def _takeoff_item_goals(self, item: MissionItem) -> list[Goal]:
-        """Climb vertically; then fly to the item's position if it has one."""
+        """Climb vertically; then fly to the item's position if it has one (PX4: the take-off
+        item becomes a waypoint after the climb; ArduCopter ignores its position)."""
         self.in_air = True
         alt = self.relative_alt(item)
         climb_s = None if self._clock is None else self._clock.model.takeoff_s(alt - self.body.alt)
         goals = [Goal(self.body.x, self.body.y, alt, label=f"item {item.seq} climb",
                       duration_s=climb_s)]
-        if item.x or item.y:
+        if (item.x or item.y) and self.config.flavour is Flavour.PX4:
             x, y = self.local(item)
-            goals.append(Goal(x, y, alt, label=f"item {item.seq} position",
-                              duration_s=self._leg_s(item)))
+            goals.append(self._windy(Goal(x, y, alt, label=f"item {item.seq} position",
+                                          duration_s=self._leg_s(item)), start=(
+                                              self.body.x, self.body.y)))
         return goals
 
     def _landing_item_goals(self, item: MissionItem) -> list[Goal]:
@@ -395,8 +400,8 @@ class Flight:
             goals = self._rtl_goals(timed=True)
         else:
             x, y = self.local(item)
-            goals = [Goal(x, y, self.body.alt, label=f"item {item.seq} approach",
-                          duration_s=self._leg_s(item))]
+            goals = [self._windy(Goal(x, y, self.body.alt, label=f"item {item.seq} approach",
+                                      duration_s=self._leg_s(item)))]
             goals += self._landing_goals(x, y, timed=True)
 
         def reached_on_ground() -> None:
@@ -459,7 +464,7 @@ class Flight:
             home_s = whole - (climb_s or 0.0) - model.landing_s(cruise)
         goals = [
             Goal(self.body.x, self.body.y, cruise, label="rtl climb", duration_s=climb_s),
-            Goal(0.0, 0.0, cruise, label="rtl return", duration_s=home_s),
+            self._windy(Goal(0.0, 0.0, cruise, label="rtl return", duration_s=home_s)),
         ]
         return goals + self._landing_goals(0.0, 0.0, timed, cruise)
 
@@ -481,6 +486,31 @@ class Flight:
             self._goals.clear()
             self.events.log("STATE", why)
             self.events.mode_changed()
+            if self.config.flavour is Flavour.ARDUPILOT:  # AP_Mission::reset() on disarm
+                self.current_seq = 0
+                self.mission_complete = False
+                self._item_active = False
+                self.events.current_changed(0)
+
+    def _windy(self, goal: Goal, start: tuple[float, float] | None = None) -> Goal:
+        """Slow a horizontal leg (from ``start``, default where the body is) where the wind
+        keeps the vehicle below its cruise ground speed: into the wind, or across one that
+        takes most of its airspeed to hold the track. Elsewhere it holds its ground speed."""
+        assert goal.x is not None and goal.y is not None
+        if self.config.wind is None:
+            return goal
+        x0, y0 = start or (self.body.x, self.body.y)
+        distance = math.hypot(goal.x - x0, goal.y - y0)
+        if distance < 1e-6:
+            return goal
+        limit = ground_speed_limit(self.config.wind, (goal.x - x0) / distance,
+                                   (goal.y - y0) / distance, self.config.max_airspeed)
+        cruise = self.body.speed
+        if limit >= cruise:
+            return goal
+        base = goal.duration_s if goal.duration_s is not None else distance / cruise
+        goal.duration_s = base + distance / limit - distance / cruise
+        return goal
 
     def _switch(self, mode: Mode) -> None:
         if mode is not self.mode:
@@ -493,6 +523,9 @@ class Flight:
     def advance(self, dt: float) -> None:
         """Fly for ``dt`` simulated seconds."""
         self.time_s += dt
+        if self.armed and self.battery is not None:
+            drain = 100.0 * dt / (self.config.battery_endurance_min * 60.0)
+            self.battery = max(0.0, self.battery - drain)
         start = (self.body.x, self.body.y)
         remaining = dt
         while remaining > EPSILON_S and self.armed:
@@ -568,7 +601,8 @@ class MissionClock:
         points: list[tuple[float, float]] = [(flight.body.x, flight.body.y)]
         legs_to: list[int] = []
         for item in items:
-            if item.command == MAV.MAV_CMD_NAV_TAKEOFF and not (item.x or item.y):
+            if item.command == MAV.MAV_CMD_NAV_TAKEOFF and not (
+                    (item.x or item.y) and flight.config.flavour is Flavour.PX4):
                 continue
             if item.command in POSITIONAL_COMMANDS and not is_ardupilot_home(item):
                 points.append(flight.local(item))
@@ -579,3 +613,22 @@ class MissionClock:
             points.append((0.0, 0.0))
         legs = model.sortie_legs(np.array(points, float), end)
         return cls(model, dict(zip(legs_to, map(float, legs), strict=False)))
+
+
+#: Slowest ground speed the mock keeps along a leg, however strong the wind (m/s).
+MIN_GROUND_SPEED = 0.5
+
+
+def ground_speed_limit(wind: tuple[float, float], ux: float, uy: float,
+                       max_airspeed: float) -> float:
+    """The fastest ground speed along the unit direction (ux, uy) (x east, y north) in
+    ``wind`` (m/s, degrees it blows from) at ``max_airspeed``: the air velocity is the
+    ground velocity minus the wind's, and its length may not exceed ``max_airspeed``."""
+    speed, from_deg = wind
+    wx = -speed * math.sin(math.radians(from_deg))
+    wy = -speed * math.cos(math.radians(from_deg))
+    along = ux * wx + uy * wy
+    across_sq = wx * wx + wy * wy - along * along
+    if across_sq >= max_airspeed**2:
+        return MIN_GROUND_SPEED
+    return max(MIN_GROUND_SPEED, along + math.sqrt(max_airspeed**2 - across_sq))

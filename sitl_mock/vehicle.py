@@ -520,13 +520,24 @@ class MockVehicle:
             status, 3,
         )
 
+    def _battery_remaining(self) -> int:
+        """The charge in whole percent, -1 for a vehicle without a battery monitor."""
+        charge = self._flight.battery
+        return -1 if charge is None else int(math.floor(charge))
+
     def _msg_sys_status(self) -> Any:
         return MAV.MAVLink_sys_status_message(
-            SENSORS, SENSORS, SENSORS, 100, 16000, 500, 90, 0, 0, 0, 0, 0, 0
+            SENSORS, SENSORS, SENSORS, 100, 16000, 500, self._battery_remaining(), 0, 0, 0, 0,
+            0, 0
         )
 
-    def _msg_global_position_int(self) -> Any:
+    def _position(self) -> tuple[float, float, float]:
+        """Where the vehicle says it is: 0, 0 without a fix, as autopilots report then."""
         lat, lon, alt = self._flight.position()
+        return (lat, lon, alt) if self.config.gps_fix else (0.0, 0.0, alt)
+
+    def _msg_global_position_int(self) -> Any:
+        lat, lon, alt = self._position()
         body = self._flight.body
         heading = math.degrees(math.atan2(body.vx, body.vy)) % 360 if (body.vx or body.vy) else 0
         return MAV.MAVLink_global_position_int_message(
@@ -537,12 +548,13 @@ class MockVehicle:
         )
 
     def _msg_gps_raw_int(self) -> Any:
-        lat, lon, alt = self._flight.position()
+        lat, lon, alt = self._position()
+        fix = MAV.GPS_FIX_TYPE_3D_FIX if self.config.gps_fix else MAV.GPS_FIX_TYPE_NO_FIX
         return MAV.MAVLink_gps_raw_int_message(
-            int(self._flight.time_s * 1e6), MAV.GPS_FIX_TYPE_3D_FIX, degrees_to_e7(lat),
+            int(self._flight.time_s * 1e6), fix, degrees_to_e7(lat),
             degrees_to_e7(lon), int(round((alt + self.config.home[2]) * 1000)), 80, 120,
             int(round(math.hypot(self._flight.body.vx, self._flight.body.vy) * 100)),
-            65535, 14,
+            65535, 14 if self.config.gps_fix else 0,
         )
 
     def _msg_extended_sys_state(self) -> Any:
@@ -594,7 +606,8 @@ class MockVehicle:
     def _msg_battery_status(self) -> Any:
         cells = [4000, 4000, 4000, 4000] + [65535] * 6
         return MAV.MAVLink_battery_status_message(
-            0, MAV.MAV_BATTERY_FUNCTION_ALL, MAV.MAV_BATTERY_TYPE_LIPO, 2500, cells, 500, -1, -1, 90
+            0, MAV.MAV_BATTERY_FUNCTION_ALL, MAV.MAV_BATTERY_TYPE_LIPO, 2500, cells, 500, -1, -1,
+            self._battery_remaining(),
         )
 
     def _msg_autopilot_version(self) -> Any:

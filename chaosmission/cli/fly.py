@@ -19,7 +19,12 @@ import sys
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from chaosmission.cli.options import add_link_options, add_mission_options, add_plan_options
+from chaosmission.cli.options import (
+    add_link_options,
+    add_mission_options,
+    add_plan_options,
+    readiness_from,
+)
 from chaosmission.cli.printing import sayer, summary_line, upload_with_bar
 from chaosmission.cli.target import Capacity, resolve_sortie, vehicle_link
 from chaosmission.core.errors import FlightFailed, PlanningError, SafetyViolation
@@ -70,11 +75,12 @@ def run(args: argparse.Namespace) -> int:
     if not args.time_factor > 0:
         raise FlightFailed(f"--time-factor must be positive, not {args.time_factor}")
     say = sayer(args.quiet)
+    readiness_from(args)  # refuse contradictory vehicle options before any planning
     sortie = resolve_sortie(args, say)
     check_safe(sortie)
     bar = not args.quiet and sys.stderr.isatty()
     with vehicle_link(args, sortie.bundle, say, time_factor=args.time_factor) as (settings, cap):
-        report, track = asyncio.run(_upload_and_fly(sortie, settings, cap, args, bar))
+        sortie, report, track = asyncio.run(_upload_and_fly(sortie, settings, cap, args, bar))
     print(summary_line(sortie, report))
     breach = track.outside_fence(sortie.bundle)
     if breach is not None:
@@ -116,18 +122,21 @@ async def _upload_and_fly(
     capacity: Capacity,
     args: argparse.Namespace,
     bar: bool,
-) -> tuple[UploadReport, FlightRecord]:
+) -> tuple[Sortie, UploadReport, FlightRecord]:
     from chaosmission.vehicle.flight import fly_sortie
+    from chaosmission.vehicle.readiness import ready_sortie
     from chaosmission.vehicle.session import open_vehicle
 
+    say = sayer(args.quiet)
     async with open_vehicle(settings) as vehicle:
-        await preflight(vehicle, sortie, sayer(args.quiet), skip=args.no_param_check,
+        sortie = await ready_sortie(vehicle, sortie, readiness_from(args), say)
+        await preflight(vehicle, sortie, say, skip=args.no_param_check,
                         set_params=args.set_params, endurance_min=args.endurance_min)
         report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)
-        sayer(args.quiet)("arming and starting the mission")
+        say("arming and starting the mission")
         limit_s = flight_limit_s(sortie.bundle, args.time_factor)
         track = await fly_sortie(vehicle, sortie.bundle.firmware, limit_s, bar)
-    return report, track
+    return sortie, report, track
 
 
 def flight_limit_s(bundle: MissionBundle, time_factor: float) -> float:

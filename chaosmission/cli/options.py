@@ -28,6 +28,7 @@ from chaosmission.planning.pipeline import (
     PlanSettings,
     tracking_allowance,
 )
+from chaosmission.vehicle.start import DEFAULT_MAX_START_OFFSET_M, StartOptions
 
 DEFAULT_OUT_ROOT = Path("chaosmission-out")
 FINITE_OPTIONS = ("k", "resolution_m", "fence_margin_m", "nofly_margin_m", "swath_m")
@@ -311,3 +312,84 @@ def add_link_options(parser: argparse.ArgumentParser) -> None:
         "--no-param-check", action="store_true",
         help="upload without reading and checking the vehicle's parameters",
     )  # fmt: skip
+    add_start_options(parser)
+    add_sim_options(parser)
+
+
+def add_start_options(parser: argparse.ArgumentParser) -> None:
+    """Where the vehicle must stand, its battery, and resuming a sortie cut short."""
+    g = parser.add_argument_group("vehicle position, battery and resume")
+    g.add_argument("--max-start-offset-m", type=float, default=DEFAULT_MAX_START_OFFSET_M,
+                   metavar="M",
+                   help="refuse a vehicle standing farther than this from the sortie's "
+                        f"take-off point (default {DEFAULT_MAX_START_OFFSET_M:g}: GNSS error and "
+                        "a hand-set home, never another field or launch point)")
+    where = g.add_mutually_exclusive_group()
+    where.add_argument("--no-position-check", action="store_true",
+                       help="upload without reading where the vehicle stands")
+    where.add_argument("--from-vehicle", action="store_true",
+                       help="re-plan the first and last legs from where the vehicle stands "
+                            "(take off and land there), through the safety gate")
+    g.add_argument("--no-battery-check", action="store_true",
+                   help="upload without comparing the vehicle's charge with what the "
+                        "sortie needs")
+    resume = g.add_mutually_exclusive_group()
+    resume.add_argument("--resume-from", type=int, default=None, metavar="K",
+                        help="upload the rest of the sortie from its item K, with a routed "
+                             "leg from where the vehicle stands to it, and the same end")
+    resume.add_argument("--resume", action="store_true",
+                        help="as --resume-from, with K the item the vehicle kept as current "
+                             "(PX4 keeps it after landing; ArduPilot does not)")
+
+
+def add_sim_options(parser: argparse.ArgumentParser) -> None:
+    """How the mock vehicle of --sim is set up: the world around it, not its firmware."""
+    g = parser.add_argument_group("mock vehicle (--sim)")
+    g.add_argument("--sim-at", type=_latlon, default=None, metavar="LAT,LON",
+                   help="where the mock vehicle stands (default: the sortie's home)")
+    g.add_argument("--sim-battery", type=float, default=100.0, metavar="PCT",
+                   help="the mock's battery charge in percent (default 100); -1: none reported")
+    g.add_argument("--sim-no-fix", action="store_true",
+                   help="the mock vehicle has no GPS fix")
+    g.add_argument("--sim-wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
+                   help="wind at the mock vehicle: m/s and the direction it blows from")
+
+
+def _latlon(text: str) -> tuple[float, float]:
+    try:
+        lat, lon = (float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON in degrees, got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a latitude,longitude")
+    return lat, lon
+
+
+def wind_value(text: str) -> tuple[float, float]:
+    """``SPEED@FROM_DEG``: wind speed in m/s and the direction it blows from, in degrees."""
+    try:
+        speed, direction = (float(part) for part in text.split("@"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected SPEED@FROM_DEG (m/s @ degrees it blows from), got {text!r}") from None
+    if not (math.isfinite(speed) and speed >= 0 and math.isfinite(direction)):
+        raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0 and both finite")
+    return speed, direction % 360.0
+
+
+def readiness_from(args: argparse.Namespace):
+    """The vehicle checks before upload that the options ask for."""
+    from chaosmission.vehicle.readiness import Readiness
+
+    limit = args.max_start_offset_m
+    if not (math.isfinite(limit) and limit >= 0):
+        raise UsageError("--max-start-offset-m must be a finite distance >= 0")
+    resuming = args.resume_from is not None or args.resume
+    if resuming and args.no_position_check:
+        raise UsageError("--resume and --resume-from need the vehicle's position (for the leg "
+                         "to the item resumed from); leave out --no-position-check")
+    start = StartOptions(max_offset_m=limit, check_position=not args.no_position_check,
+                         from_vehicle=args.from_vehicle, resume_from=args.resume_from)
+    return Readiness(start, check_battery=not args.no_battery_check,
+                     endurance_min=getattr(args, "endurance_min", None),
+                     resume_from_vehicle=args.resume)

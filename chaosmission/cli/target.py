@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -75,8 +76,11 @@ def vehicle_link(
     if not args.sim:
         yield link_settings(args, args.connection), capacity
         return
-    with simulated_vehicle(bundle, time_factor=time_factor) as (url, storage):
-        say(f"started a simulated {bundle.firmware} vehicle; connecting on {url}")
+    world = SimWorld(getattr(args, "sim_at", None), getattr(args, "sim_battery", 100.0),
+                     not getattr(args, "sim_no_fix", False), getattr(args, "sim_wind", None))
+    with simulated_vehicle(bundle, time_factor=time_factor, world=world) as (url, storage):
+        where = "" if world.at is None else f" at {world.at[0]:.7f}, {world.at[1]:.7f}"
+        say(f"started a simulated {bundle.firmware} vehicle{where}; connecting on {url}")
         capacity = {mission_type: min(limit, storage) for mission_type, limit in capacity.items()}
         yield link_settings(args, url), capacity
 
@@ -86,22 +90,39 @@ def link_settings(args: argparse.Namespace, url: str) -> LinkSettings:
     return LinkSettings(url, args.timeout_s, args.connect_timeout_s, args.attempts)
 
 
+@dataclass(frozen=True)
+class SimWorld:
+    """The mock vehicle's surroundings (--sim-*): where it stands (None: the sortie's home),
+    its battery charge (negative: none reported), its GPS fix, the wind (m/s, from deg)."""
+
+    at: tuple[float, float] | None = None
+    battery_percent: float = 100.0
+    gps_fix: bool = True
+    wind: tuple[float, float] | None = None
+
+
 @contextlib.contextmanager
 def simulated_vehicle(
-    bundle: MissionBundle, *, time_factor: float = 1.0
+    bundle: MissionBundle, *, time_factor: float = 1.0, world: SimWorld | None = None
 ) -> Iterator[tuple[str, int]]:
-    """Run a sitl_mock vehicle at the bundle's home on a free loopback UDP port.
+    """Run a sitl_mock vehicle on a free loopback UDP port, at the bundle's home unless
+    ``world`` puts it elsewhere (its own home is where it stands, as an autopilot's is).
 
     Yields the MAVSDK URL to reach it and its storage capacity per list.
     """
     from sitl_mock import MockVehicle, VehicleConfig, free_udp_port
 
+    world = world or SimWorld()
+    home = bundle.home if world.at is None else (*world.at, bundle.home[2])
     port = free_udp_port()
     config = VehicleConfig(
         url=f"udpout:127.0.0.1:{port}",
         flavour=bundle.firmware,
-        home=bundle.home,
+        home=home,
         time_factor=time_factor,
+        battery_percent=None if world.battery_percent < 0 else world.battery_percent,
+        gps_fix=world.gps_fix,
+        wind=world.wind,
     )
     with MockVehicle(config):
         yield f"udpin://127.0.0.1:{port}", config.storage_capacity

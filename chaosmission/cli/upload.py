@@ -11,7 +11,12 @@ import argparse
 import asyncio
 from typing import TYPE_CHECKING
 
-from chaosmission.cli.options import add_link_options, add_mission_options, add_plan_options
+from chaosmission.cli.options import (
+    add_link_options,
+    add_mission_options,
+    add_plan_options,
+    readiness_from,
+)
 from chaosmission.cli.printing import sayer, summary_line, upload_with_bar
 from chaosmission.cli.target import Capacity, resolve_sortie, vehicle_link
 from chaosmission.vehicle.link import DEFAULT_CONNECTION, LinkSettings
@@ -50,20 +55,24 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Resolve the sortie, gate it, upload it (to the mock with --sim) and verify it."""
     say = sayer(args.quiet)
+    readiness_from(args)  # refuse contradictory vehicle options before any planning
     sortie = resolve_sortie(args, say)
     check_safe(sortie)
     with vehicle_link(args, sortie.bundle, say) as (settings, capacity):
-        report = asyncio.run(_upload(sortie, settings, capacity, args))
+        sortie, report = asyncio.run(_upload(sortie, settings, capacity, args))
     print(summary_line(sortie, report))
     return 0
 
 
 async def _upload(
     sortie: Sortie, settings: LinkSettings, capacity: Capacity, args: argparse.Namespace
-) -> UploadReport:
+) -> tuple[Sortie, UploadReport]:
+    from chaosmission.vehicle.readiness import ready_sortie
     from chaosmission.vehicle.session import open_vehicle
 
+    say = sayer(args.quiet)
     async with open_vehicle(settings) as vehicle:
-        await preflight(vehicle, sortie, sayer(args.quiet), skip=args.no_param_check,
+        sortie = await ready_sortie(vehicle, sortie, readiness_from(args), say)
+        await preflight(vehicle, sortie, say, skip=args.no_param_check,
                         set_params=args.set_params, endurance_min=args.endurance_min)
-        return await upload_with_bar(vehicle, sortie, capacity, args.quiet)
+        return sortie, await upload_with_bar(vehicle, sortie, capacity, args.quiet)

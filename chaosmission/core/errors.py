@@ -90,3 +90,15 @@ class FlightFailed(VehicleLinkError):
     """The demo flight could not be armed, started or followed to its end."""
 
     exit_code = 18
+
+
+class VehicleElsewhere(VehicleLinkError):
+    """The vehicle is not where the sortie starts, or cannot say where it is (no GPS fix)."""
+
+    exit_code = 19
+
+
+class BatteryTooLow(VehicleLinkError):
+    """The vehicle's battery holds less charge than the sortie needs, or reports none."""
+
+    exit_code = 20

@@ -106,13 +106,20 @@ def endurance_problem(sortie: Sortie, facts: MissionFacts, values: dict[str, flo
                       endurance_min: float | None) -> list[str]:
     """A line if the sortie, timed with the vehicle's own flight parameters, outlasts the
     endurance it was planned for (its report's, else ``endurance_min``, else the default)."""
-    report = plan_report(sortie) or {}
-    planned = (report.get("patrol") or {}).get("endurance_min")
-    endurance = planned if isinstance(planned, int | float) else (
-        endurance_min or DEFAULT_ENDURANCE_MIN)
+    endurance = planned_endurance_min(sortie, endurance_min)
     seconds = bundle_time(facts, values).total_s
     if seconds <= endurance * 60.0:
         return []
     return [f"flight time: {sortie.path.name} takes {seconds / 60:.1f} min with this vehicle's "
             f"parameters, over the {endurance:g} min endurance it was planned for; plan it "
             "again for this vehicle or with a shorter --endurance-min"]
+
+
+def planned_endurance_min(sortie: Sortie, endurance_min: float | None) -> float:
+    """The endurance the sortie was planned for: its report's, else ``endurance_min``, else
+    the default."""
+    report = plan_report(sortie) or {}
+    planned = (report.get("patrol") or {}).get("endurance_min")
+    if isinstance(planned, int | float) and math.isfinite(planned) and planned > 0:
+        return float(planned)
+    return endurance_min or DEFAULT_ENDURANCE_MIN
