@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -64,6 +65,7 @@ def test_px4_takes_checks_and_flies_a_sortie_as_estimated(
         assert main(argv) == 0
         out = capsys.readouterr().out
         assert "vehicle parameters checked" in out and "read back identical" in out
+        assert "vehicle position checked: GPS" in out and "at the take-off point" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
     _check_flight(folder, record)
 
@@ -81,6 +83,40 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
         assert main([*argv, "--set-params"]) == 0
         out = capsys.readouterr().out
         assert "set parameter FENCE_ENABLE from 0 to 1" in out
+        assert "vehicle position checked: GPS" in out and "at the take-off point" in out
         assert "read back identical" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
     _check_flight(folder, record)
+
+
+async def _held_mission(url: str) -> list:
+    """The mission items the vehicle holds (ArduPilot's home item 0 left out)."""
+    from mavsdk.asyncio.plugins.mission_raw import MissionRawError
+
+    async with open_vehicle(LinkSettings(url, connect_timeout_s=60.0)) as vehicle:
+        try:
+            items = await vehicle.mission_raw.download_mission()
+        except MissionRawError:
+            return []
+    return [item for item in items if item.seq != 0 or vehicle.firmware != "ardupilot"]
+
+
+@pytest.mark.parametrize("firmware", [
+    pytest.param("px4", marks=needs_px4), pytest.param("ardupilot", marks=needs_ardupilot)])
+def test_a_vehicle_2_km_from_the_take_off_point_is_refused_and_holds_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], firmware: str
+) -> None:
+    folder = _plan(tmp_path, firmware)
+    elsewhere = (HOME[0], HOME[1] + 0.0265, HOME[2])  # 2.0 km east
+    with simulator(firmware, elsewhere, SPEEDUP) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60",
+                "--set-params"]
+        assert main(argv) == 19
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1, err
+        refusal = re.search(r"the vehicle stands (\d+) m east \(bearing (\d+) deg\) of the "
+                            r"sortie's take-off point 47.3924206, 8.5460132, farther than "
+                            r"--max-start-offset-m 30; not uploaded", err[0])
+        assert refusal, err[0]  # 2.0 km east, within the simulated GNSS noise
+        assert 1995 <= int(refusal.group(1)) <= 2005 and 89 <= int(refusal.group(2)) <= 91
+        assert asyncio.run(_held_mission(sim.url)) == []

@@ -141,8 +141,8 @@ async def _check_charge(vehicle: VehicleSession, sortie: Sortie, endurance_min: 
     if charge < needed:
         raise BatteryTooLow(
             f"{name}: the vehicle's battery holds {math.floor(charge):.0f} %, and the sortie "
-            f"needs at least {math.ceil(needed):.0f} % ({flight_s / 60:.1f} min of a full battery's {endurance:g} "
-            "min, --endurance-min); not uploaded (charge or change the battery, or "
-            "--no-battery-check)")
+            f"needs at least {math.ceil(needed):.0f} % ({flight_s / 60:.1f} min of a full "
+            f"battery's {endurance:g} min, --endurance-min); not uploaded (charge or change "
+            "the battery, or --no-battery-check)")
     say(f"battery checked: {math.floor(charge):.0f} % on board, the sortie needs "
         f"{math.ceil(needed):.0f} %")

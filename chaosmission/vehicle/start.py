@@ -134,10 +134,10 @@ def refuse_position(sortie: Sortie, fix: Fix, options: StartOptions) -> None:
     if distance > options.max_offset_m:
         raise VehicleElsewhere(
             f"{name}: the vehicle stands {distance:.0f} m {compass(bearing)} (bearing "
-            f"{bearing:.0f} deg) of the sortie's take-off point {start[0]:.7f}, {start[1]:.7f}, "
-            f"farther than --max-start-offset-m {options.max_offset_m:g}; not uploaded (wrong "
-            "field or wrong vehicle? --from-vehicle re-plans the first and last legs from where "
-            "it stands)")
+            f"{round(bearing) % 360} deg) of the sortie's take-off point {start[0]:.7f}, "
+            f"{start[1]:.7f}, farther than --max-start-offset-m {options.max_offset_m:g}; not "
+            "uploaded (wrong field or wrong vehicle? --from-vehicle re-plans the first and last "
+            "legs from where it stands)")
 
 
 def _end_index(mission: list[MissionItem]) -> int | None:
