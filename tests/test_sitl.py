@@ -89,6 +89,35 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
     _check_flight(folder, record)
 
 
+async def _drain_battery(url: str, firmware: str) -> float | None:
+    """Leave the battery at 30 % (ArduPilot: MAV_CMD_BATTERY_RESET) or switch it off (PX4's
+    simulated battery reads 100 % while disarmed; its failure injection turns it off, read
+    as 0 %); return the charge then read."""
+    from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+    from pymavlink.dialects.v20 import ardupilotmega as APM
+
+    from chaosmission.vehicle.telemetry import read_charge, request_streams
+    from chaosmission.vehicle.transfer import autopilot_message
+
+    if firmware == "ardupilot":
+        command = {"command": APM.MAV_CMD_BATTERY_RESET, "param1": 255.0, "param2": 30.0}
+    else:
+        command = {"command": APM.MAV_CMD_INJECT_FAILURE,
+                   "param1": float(APM.FAILURE_UNIT_SYSTEM_BATTERY),
+                   "param2": float(APM.FAILURE_TYPE_OFF)}
+    async with open_vehicle(LinkSettings(url, connect_timeout_s=60.0)) as vehicle:
+        direct = MavlinkDirectAsync(vehicle.system)
+        try:
+            fields = {"confirmation": 0, **{f"param{k}": 0.0 for k in range(1, 8)}, **command}
+            await direct.send_command(autopilot_message(
+                "COMMAND_LONG", await vehicle.system.get_system_id(), fields))
+            await request_streams(vehicle)
+            await asyncio.sleep(1.0)
+            return await read_charge(vehicle)
+        finally:
+            direct.destroy()
+
+
 async def _held_mission(url: str) -> list:
     """The mission items the vehicle holds (ArduPilot's home item 0 left out)."""
     from mavsdk.asyncio.plugins.mission_raw import MissionRawError
@@ -103,7 +132,7 @@ async def _held_mission(url: str) -> list:
 
 @pytest.mark.parametrize("firmware", [
     pytest.param("px4", marks=needs_px4), pytest.param("ardupilot", marks=needs_ardupilot)])
-def test_a_vehicle_2_km_from_the_take_off_point_is_refused_and_holds_nothing(
+def test_a_vehicle_2_km_away_or_with_a_low_battery_is_refused_and_holds_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], firmware: str
 ) -> None:
     folder = _plan(tmp_path, firmware)
@@ -119,4 +148,13 @@ def test_a_vehicle_2_km_from_the_take_off_point_is_refused_and_holds_nothing(
                             r"--max-start-offset-m 30; not uploaded", err[0])
         assert refusal, err[0]  # 2.0 km east, within the simulated GNSS noise
         assert 1995 <= int(refusal.group(1)) <= 2005 and 89 <= int(refusal.group(2)) <= 91
+        charge = asyncio.run(_drain_battery(sim.url, firmware))
+        assert charge == (30.0 if firmware == "ardupilot" else 0.0)
+        assert main([*argv, "--no-position-check", "--quiet"]) == 20
+        err = capsys.readouterr().err.strip()
+        assert re.fullmatch(
+            rf"chaosmission: {re.escape(str(folder))}/sortie-01.plan: the vehicle's battery "
+            rf"holds {charge:.0f} %, and the sortie needs at least \d+ % \([\d.]+ min of a full "
+            r"battery's 4 min, --endurance-min\); not uploaded \(charge or change the battery, "
+            r"or --no-battery-check\)", err), err
         assert asyncio.run(_held_mission(sim.url)) == []
