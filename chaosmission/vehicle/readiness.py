@@ -110,7 +110,7 @@ async def vehicle_resume_item(vehicle: VehicleSession, sortie: Sortie, say: Say)
             "nothing uploaded")
     current = await read_current_item(vehicle)
     count = len(sortie.bundle.mission)
-    if current is None or current[1] != count:
+    if current is None or current[1] not in (0, count) or current[0] >= count:
         held = "no mission" if current is None else f"a mission of {current[1]} items"
         raise VehicleElsewhere(
             f"{name}: the vehicle holds {held}, not this sortie's {count} items, so it does "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import math
 import time
 from collections.abc import AsyncGenerator
@@ -132,9 +133,21 @@ async def read_charge(vehicle: VehicleSession, wait_s: float = STREAM_WAIT_S) ->
 
 async def read_current_item(vehicle: VehicleSession,
                             wait_s: float = STREAM_WAIT_S) -> tuple[int, int] | None:
-    """The mission's current item and its item count, as the vehicle reports them."""
-    progress = await _first(vehicle.mission_raw.subscribe_mission_progress(), wait_s,
-                            lambda p: p.total > 0)
-    if progress is None or progress.total <= 0:
+    """The mission's current item and its item count (0 where the vehicle does not say),
+    from the vehicle's own MISSION_CURRENT: mavsdk's mission progress reports only changes,
+    and a vehicle on the ground after an RTL changes nothing."""
+    direct = MavlinkDirectAsync(vehicle.system)
+    sysid = await vehicle.system.get_system_id()
+
+    async def own() -> AsyncGenerator[dict, None]:
+        async for message in direct.subscribe_message("MISSION_CURRENT"):
+            if message.system_id == sysid:
+                yield json.loads(message.fields_json)
+
+    try:
+        fields = await _first(own(), wait_s)
+    finally:
+        direct.destroy()
+    if fields is None:
         return None
-    return int(progress.current), int(progress.total)
+    return int(fields["seq"]), int(fields.get("total", 0) or 0)
