@@ -14,9 +14,11 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from chaosmission.cli.main import main
+from chaosmission.core.items import MAV
 from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie
@@ -24,6 +26,7 @@ from chaosmission.vehicle.link import LinkSettings
 from chaosmission.vehicle.session import open_vehicle
 from tests.conftest import MISSIONS
 from tests.sitl import needs_ardupilot, needs_px4, simulator
+from tests.test_resume import covered, share
 
 HOME = (47.3924206, 8.5460132, 488.0)  # missions/farm.geojson's home, 488 m AMSL
 SPEEDUP = 10.0
@@ -38,10 +41,16 @@ def _plan(tmp_path: Path, firmware: str) -> Path:
     return folder
 
 
-async def _fly(url: str, plan: Path) -> FlightRecord:
+async def _fly(url: str, plan: Path, rtl_after: int | None = None) -> FlightRecord:
     bundle = read_plan(plan)
     async with open_vehicle(LinkSettings(url, connect_timeout_s=60.0)) as vehicle:
-        return await fly_sortie(vehicle, bundle.firmware, FLIGHT_LIMIT_S)
+        return await fly_sortie(vehicle, bundle.firmware, FLIGHT_LIMIT_S, rtl_after=rtl_after)
+
+
+def _coverage(folder: Path, *records: FlightRecord) -> float:
+    """The share of the plan's free cells the flights' tracks cover together."""
+    cells = [covered(folder, 1, record.lat, record.lon) for record in records]
+    return share(folder, 1, np.logical_or.reduce(cells))
 
 
 def _check_flight(folder: Path, record: FlightRecord) -> None:
@@ -65,9 +74,25 @@ def test_px4_takes_checks_and_flies_a_sortie_as_estimated(
         assert main(argv) == 0
         out = capsys.readouterr().out
         assert "vehicle parameters checked" in out and "read back identical" in out
-        assert "vehicle position checked: GPS" in out and "at the take-off point" in out
+        assert "vehicle position checked: GPS" in out and "take-off point (at most 30 m)" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+        # The same sortie again, cut short by an RTL halfway (PX4 flies its own way home),
+        # then resumed from the item PX4 kept as current.
+        assert main(argv) == 0
+        mission = read_plan(folder / "sortie-01.plan").mission
+        waypoints = [i.seq for i in mission if i.command == MAV.MAV_CMD_NAV_WAYPOINT]
+        stop_after = waypoints[len(waypoints) // 2]
+        cut = asyncio.run(_fly(sim.url, folder / "sortie-01.plan", rtl_after=stop_after))
+        capsys.readouterr()
+        assert main([*argv, "--resume"]) == 0
+        out = capsys.readouterr().out
+        assert f"resuming at item {stop_after + 1}, the vehicle's current item" in out
+        rest = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
     _check_flight(folder, record)
+    whole, pair = _coverage(folder, record), _coverage(folder, cut, rest)
+    print(f"PX4 SITL: whole sortie covered {whole:.2%}, cut at item {stop_after} and resumed "
+          f"{pair:.2%}")
+    assert pair >= whole - 0.005
 
 
 @needs_ardupilot
@@ -83,7 +108,7 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
         assert main([*argv, "--set-params"]) == 0
         out = capsys.readouterr().out
         assert "set parameter FENCE_ENABLE from 0 to 1" in out
-        assert "vehicle position checked: GPS" in out and "at the take-off point" in out
+        assert "vehicle position checked: GPS" in out and "take-off point (at most 30 m)" in out
         assert "read back identical" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
     _check_flight(folder, record)

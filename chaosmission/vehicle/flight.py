@@ -158,11 +158,13 @@ class _Recorder:
 
 
 async def fly_sortie(vehicle: VehicleSession, firmware: str, limit_s: float,
-                     bar: bool = False) -> FlightRecord:
+                     bar: bool = False, rtl_after: int | None = None) -> FlightRecord:
     """Arm, start the uploaded mission and record the flight until the vehicle disarms.
 
     ``limit_s`` bounds the flight in wall seconds. Fails on a lost link, a refusal to arm
-    (after :data:`ARM_RETRY_S`) or to start, and a flight that outlasts ``limit_s``.
+    (after :data:`ARM_RETRY_S`) or to start, and a flight that outlasts ``limit_s``. With
+    ``rtl_after``, the flight is cut short by an RTL once that item is reached, as an
+    operator (or a failsafe) would.
     """
     direct = MavlinkDirectAsync(vehicle.system)
     action = ActionAsync(vehicle.system)
@@ -176,7 +178,14 @@ async def fly_sortie(vehicle: VehicleSession, firmware: str, limit_s: float,
                 1e6 / POSITION_RATE_HZ))
         await _arm(vehicle, action, direct, sysid, firmware)
         await _start_mission(vehicle, direct, sysid, firmware)
-        await _until_disarmed(vehicle, recorder, limit_s, bar)
+        interrupt = None if rtl_after is None else asyncio.create_task(
+            _return_after(recorder, action, rtl_after))
+        try:
+            await _until_disarmed(vehicle, recorder, limit_s, bar)
+        finally:
+            if interrupt is not None:
+                interrupt.cancel()
+                await asyncio.gather(interrupt, return_exceptions=True)
     finally:
         await recorder.stop()
         action.destroy()
@@ -204,6 +213,13 @@ async def _arm(vehicle: VehicleSession, action: ActionAsync, direct: MavlinkDire
                 raise FlightFailed(f"the vehicle at {vehicle.settings.url} refused to arm: "
                                    f"{exc.result.name}") from None
         await asyncio.sleep(ARM_RETRY_EVERY_S)
+
+
+async def _return_after(recorder: _Recorder, action: ActionAsync, seq: int) -> None:
+    """Command an RTL as soon as the vehicle reports item ``seq`` reached."""
+    while seq not in recorder.reached_s:
+        await asyncio.sleep(0.05)
+    await action.return_to_launch()
 
 
 async def _start_mission(vehicle: VehicleSession, direct: MavlinkDirectAsync, sysid: int,
