@@ -7,6 +7,7 @@ from pathlib import Path
 
 from chaosmission.cli.options import add_mission_options, add_plan_options
 from chaosmission.cli.planning import plan_into
+from chaosmission.cli.printing import field_line
 
 
 def run(args: argparse.Namespace) -> int:
@@ -16,6 +17,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"planned {args.field}: {len(plan.decomposition.subregions)} sub-regions, "
           f"{m.waypoints} waypoints, {m.path_length_m / 1000:.1f} km, NT {m.nt}, "
           f"coverage {m.coverage_fraction:.1%} at swath {m.swath_m:g} m, seed {plan.seed}")
+    print(field_line(plan.local.frame, plan.local.geofence))
     if plan.unreachable_pieces:
         print(f"left out {plan.unreachable_m2:.0f} m2 of free area in {plan.unreachable_pieces} "
               "pocket(s) that the margins cut off from the rest (no safe way in)")

@@ -5,14 +5,28 @@ from __future__ import annotations
 import sys
 from typing import TYPE_CHECKING
 
+import numpy as np
+from shapely.geometry import Polygon
 from tqdm import tqdm
 
 from chaosmission.cli.target import Capacity
+from chaosmission.field.projection import LocalFrame
 from chaosmission.vehicle.sortie import Say, Sortie
 
 if TYPE_CHECKING:  # mavsdk is loaded only by the commands that talk to a vehicle
     from chaosmission.vehicle.session import VehicleSession
     from chaosmission.vehicle.transfer import UploadReport
+
+
+def field_line(frame: LocalFrame, fence_local: Polygon) -> str:
+    """Where the field lies on Earth and how large it is, so that a field in the wrong place
+    (latitude and longitude swapped, a typo in a degree) shows at once."""
+    minx, miny, maxx, maxy = fence_local.bounds
+    lon, lat = frame.to_geo(np.array([(minx + maxx) / 2]), np.array([(miny + maxy) / 2]))
+    lat_deg, lon_deg = float(lat[0]), float(lon[0])
+    return (f"field centre {abs(lat_deg):.5f} {'N' if lat_deg >= 0 else 'S'}, "
+            f"{abs(lon_deg):.5f} {'E' if lon_deg >= 0 else 'W'}; geofence {maxx - minx:.0f} m "
+            f"east-west by {maxy - miny:.0f} m north-south")
 
 
 def sayer(quiet: bool) -> Say:

@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from chaosmission.core.errors import FieldError
+from chaosmission.cli.printing import field_line
+from chaosmission.core.errors import ChaosmissionError, FieldError
 from chaosmission.field.fence import fence_shapes
+from chaosmission.field.projection import LocalFrame
 from chaosmission.mission.preflight import (
     bundle_needs,
     bundle_time,
@@ -27,6 +29,8 @@ from chaosmission.mission.preflight import (
 )
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.planning.predictability import CORRIDOR_NOTE_SHARE
+from chaosmission.planning.safety import bundle_fence_shapes
+from chaosmission.vehicle.sortie import sortie_files
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,7 +83,19 @@ def folder_summary(folder: Path) -> dict[str, Any]:
         "predictability": report.get("predictability"),
         "tracking_allowance_m": report.get("tracking_allowance_m"),
         "vehicle_parameters": report.get("vehicle_parameters") or [],
+        "field": _field(folder, report),
     }
+
+
+def _field(folder: Path, report: dict[str, Any]) -> str | None:
+    """Where the field is and its size, from the first sortie's geofence in the plan's frame
+    (None when the folder does not say)."""
+    try:
+        frame = LocalFrame(float(report["frame"]["lon0"]), float(report["frame"]["lat0"]))
+        fence = read_plan(min(sortie_files(folder).items())[1]).fence
+        return field_line(frame, frame.geometry_to_local(bundle_fence_shapes(tuple(fence))[0]))
+    except (KeyError, TypeError, ValueError, ChaosmissionError):
+        return None
 
 
 def _read_report(folder: Path) -> dict[str, Any]:
@@ -126,6 +142,8 @@ def folder_text(summary: dict[str, Any]) -> str:
     path, patrol = summary["path"], summary["patrol"]
     lines = [f"plan folder {summary['folder']}: {summary['source'] or 'field'}, "
              f"seed {summary['seed']}"]
+    if summary.get("field"):
+        lines.append(f"  {summary['field']}")
     if path.get("path_length_m") is not None:
         lines.append(f"  path: {summary['subregions']} sub-regions, {path['waypoints']} "
                      f"waypoints, {path['path_length_m'] / 1000:.1f} km, coverage "
