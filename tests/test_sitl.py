@@ -33,12 +33,30 @@ SPEEDUP = 10.0
 FLIGHT_LIMIT_S = 120.0  # wall seconds for a 4-minute sortie at 10x
 
 
-def _plan(tmp_path: Path, firmware: str) -> Path:
-    folder = tmp_path / f"farm-{firmware}"
+def _plan(tmp_path: Path, firmware: str, *options: str) -> Path:
+    folder = tmp_path / f"farm-{firmware}{'-'.join(('', *options))}"
     argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--firmware", firmware,
-            "--endurance-min", "4", "--out", str(folder)]
+            "--endurance-min", "4", "--out", str(folder), *options]
     assert main(argv) == 0
     return folder
+
+
+def _fly_rtl_ending(tmp_path: Path, firmware: str, url: str, number: int) -> str:
+    """Upload and fly sortie ``number`` of the farm planned to end in RTL (the straight line
+    home passes the gate there); check its time and clearances; return the flight line."""
+    folder = _plan(tmp_path, firmware, "--end", "rtl")
+    plan = folder / f"sortie-{number:02d}.plan"
+    assert read_plan(plan).mission[-1].command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH
+    argv = ["upload", str(folder), "--sortie", str(number), "--connection", url,
+            "--connect-timeout-s", "60", "--set-params", "--no-battery-check", "--quiet"]
+    assert main(argv) == 0
+    record = asyncio.run(_fly(url, plan))
+    _check_flight(folder, record, number)
+    estimate = bundle_time(mission_facts(read_plan(plan))).total_s
+    fence, nofly = record.clearances_m(read_plan(plan))
+    return (f"{firmware} RTL ending: flown/estimate {record.flown_s / estimate:.3f} "
+            f"({record.flown_s:.0f} s / {estimate:.0f} s), fence {fence:.1f} m, "
+            f"no-fly {nofly:.1f} m")
 
 
 async def _fly(url: str, plan: Path, rtl_after: int | None = None) -> FlightRecord:
@@ -53,12 +71,12 @@ def _coverage(folder: Path, *records: FlightRecord) -> float:
     return share(folder, 1, np.logical_or.reduce(cells))
 
 
-def _check_flight(folder: Path, record: FlightRecord) -> None:
-    plan = folder / "sortie-01.plan"
+def _check_flight(folder: Path, record: FlightRecord, number: int = 1) -> None:
+    plan = folder / f"sortie-{number:02d}.plan"
     bundle = read_plan(plan)
     estimate = bundle_time(mission_facts(bundle)).total_s
-    assert estimate == pytest.approx(
-        json.loads((folder / "report.json").read_text())["sorties"][0]["flight_time_s"], abs=0.1)
+    report = json.loads((folder / "report.json").read_text())
+    assert estimate == pytest.approx(report["sorties"][number - 1]["flight_time_s"], abs=0.1)
     assert 0.90 <= record.flown_s / estimate <= 1.05, (record.flown_s, estimate)
     fence, nofly = record.clearances_m(bundle)
     assert fence >= 5.0 and nofly >= 10.0, (fence, nofly)  # the default margins, kept
@@ -88,6 +106,7 @@ def test_px4_takes_checks_and_flies_a_sortie_as_estimated(
         out = capsys.readouterr().out
         assert f"resuming at item {stop_after + 1}, the vehicle's current item" in out
         rest = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+        print(_fly_rtl_ending(tmp_path, "px4", sim.url, 2))
     _check_flight(folder, record)
     whole, pair = _coverage(folder, record), _coverage(folder, cut, rest)
     print(f"PX4 SITL: whole sortie covered {whole:.2%}, cut at item {stop_after} and resumed "
@@ -111,6 +130,7 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
         assert "vehicle position checked: GPS" in out and "take-off point (at most 30 m)" in out
         assert "read back identical" in out
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+        print(_fly_rtl_ending(tmp_path, "ardupilot", sim.url, 1))
     _check_flight(folder, record)
 
 

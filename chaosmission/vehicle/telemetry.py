@@ -64,14 +64,16 @@ async def request_streams(vehicle: VehicleSession) -> None:
     """Ask for the streams read here; a vehicle that refuses keeps its own rates."""
     direct = MavlinkDirectAsync(vehicle.system)
     sysid = await vehicle.system.get_system_id()
+    async def ask(message_id: int, rate_hz: float) -> None:
+        command = autopilot_message("COMMAND_LONG", sysid, {
+            "command": MAV.MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
+            "param1": float(message_id), "param2": 1e6 / rate_hz,
+            **{f"param{k}": 0.0 for k in range(3, 8)}})
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(direct.send_command(command), STREAM_WAIT_S)
+
     try:
-        for message_id, rate_hz in STREAMS_HZ.items():
-            command = autopilot_message("COMMAND_LONG", sysid, {
-                "command": MAV.MAV_CMD_SET_MESSAGE_INTERVAL, "confirmation": 0,
-                "param1": float(message_id), "param2": 1e6 / rate_hz,
-                **{f"param{k}": 0.0 for k in range(3, 8)}})
-            with contextlib.suppress(Exception):
-                await asyncio.wait_for(direct.send_command(command), STREAM_WAIT_S)
+        await asyncio.gather(*(ask(message_id, rate) for message_id, rate in STREAMS_HZ.items()))
     finally:
         direct.destroy()
 
