@@ -27,7 +27,7 @@ from tests.conftest import MISSIONS
 pytest.importorskip("sitl_mock")
 from sitl_mock import GroundStation, MockVehicle, VehicleConfig, free_udp_port  # noqa: E402
 
-TIME_FACTOR = 200.0
+TIME_FACTOR = 300.0
 
 
 @contextlib.contextmanager

@@ -65,10 +65,11 @@ async def _fly(url: str, plan: Path, rtl_after: int | None = None) -> FlightReco
         return await fly_sortie(vehicle, bundle.firmware, FLIGHT_LIMIT_S, rtl_after=rtl_after)
 
 
-def _coverage(folder: Path, *records: FlightRecord) -> float:
-    """The share of the plan's free cells the flights' tracks cover together."""
-    cells = [covered(folder, 1, record.lat, record.lon) for record in records]
-    return share(folder, 1, np.logical_or.reduce(cells))
+def _coverage(folder: Path, number: int, *records: FlightRecord) -> float:
+    """The share of the plan's free cells the flights' tracks of sortie ``number`` cover
+    together."""
+    cells = [covered(folder, number, record.lat, record.lon) for record in records]
+    return share(folder, number, np.logical_or.reduce(cells))
 
 
 def _check_flight(folder: Path, record: FlightRecord, number: int = 1) -> None:
@@ -83,34 +84,44 @@ def _check_flight(folder: Path, record: FlightRecord, number: int = 1) -> None:
 
 
 @needs_px4
-def test_px4_takes_checks_and_flies_a_sortie_as_estimated(
+def test_px4_takes_checks_and_flies_an_rtl_sortie_as_estimated_and_resumes_one_cut_short(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    folder = _plan(tmp_path, "px4")
+    # Sortie 2 of the farm planned to end in RTL (sortie 1's straight line home is unsafe,
+    # so it lands); ArduPilot's test flies a landing.
+    folder = _plan(tmp_path, "px4", "--end", "rtl")
+    plan = folder / "sortie-02.plan"
+    assert read_plan(plan).mission[-1].command == MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH
     with simulator("px4", HOME, SPEEDUP) as sim:
-        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60"]
+        argv = ["upload", str(folder), "--sortie", "2", "--connection", sim.url,
+                "--connect-timeout-s", "60"]
         assert main(argv) == 0
         out = capsys.readouterr().out
         assert "vehicle parameters checked" in out and "read back identical" in out
         assert "vehicle position checked: GPS" in out and "take-off point (at most 30 m)" in out
-        record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
+        assert "its way to the first waypoint and back keeps 8 m" in out
+        record = asyncio.run(_fly(sim.url, plan))
         # The same sortie again, cut short by an RTL halfway (PX4 flies its own way home),
-        # then resumed from the item PX4 kept as current.
+        # then resumed from the item PX4 kept as current; the simulated battery, drained by
+        # the first flight, counts as changed.
+        argv.append("--no-battery-check")
         assert main(argv) == 0
-        mission = read_plan(folder / "sortie-01.plan").mission
-        waypoints = [i.seq for i in mission if i.command == MAV.MAV_CMD_NAV_WAYPOINT]
+        waypoints = [i.seq for i in read_plan(plan).mission
+                     if i.command == MAV.MAV_CMD_NAV_WAYPOINT]
         stop_after = waypoints[len(waypoints) // 2]
-        cut = asyncio.run(_fly(sim.url, folder / "sortie-01.plan", rtl_after=stop_after))
+        cut = asyncio.run(_fly(sim.url, plan, rtl_after=stop_after))
         capsys.readouterr()
         assert main([*argv, "--resume"]) == 0
         out = capsys.readouterr().out
         assert f"resuming at item {stop_after + 1}, the vehicle's current item" in out
-        rest = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
-        print(_fly_rtl_ending(tmp_path, "px4", sim.url, 2))
-    _check_flight(folder, record)
-    whole, pair = _coverage(folder, record), _coverage(folder, cut, rest)
-    print(f"PX4 SITL: whole sortie covered {whole:.2%}, cut at item {stop_after} and resumed "
-          f"{pair:.2%}")
+        rest = asyncio.run(_fly(sim.url, plan))
+    _check_flight(folder, record, 2)
+    estimate = bundle_time(mission_facts(read_plan(plan))).total_s
+    whole, pair = _coverage(folder, 2, record), _coverage(folder, 2, cut, rest)
+    print(f"PX4 SITL RTL ending: flown/estimate {record.flown_s / estimate:.3f} "
+          f"({record.flown_s:.0f} s / {estimate:.0f} s), fence/no-fly "
+          f"{record.clearances_m(read_plan(plan))}; whole sortie covered {whole:.2%}, cut at "
+          f"item {stop_after} and resumed {pair:.2%}")
     assert pair >= whole - 0.005
 
 

@@ -89,3 +89,18 @@ def test_after_an_rtl_px4_keeps_the_item_it_flew_to_and_ardupilot_resets(
         assert vehicle.wait_for(lambda s: not s.armed, 8.0)
         current = gcs.recv("MISSION_CURRENT", 3.0, lambda m: m.seq == kept)
         assert current is not None and vehicle.state.current_seq == kept
+
+
+def test_the_command_line_sets_the_world_apart_from_the_firmware() -> None:
+    import argparse
+
+    from sitl_mock.cli import add_arguments, config_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    config = config_from_args(parser.parse_args(
+        ["--autopilot", "ardupilot", "--home=47.4,8.5,500", "--battery", "-1", "--no-fix",
+         "--wind", "8@270", "--max-airspeed", "15"]))
+    assert config.flavour.value == "ardupilot" and config.home == (47.4, 8.5, 500.0)
+    assert config.battery_percent is None and not config.gps_fix
+    assert config.wind == (8.0, 270.0) and config.max_airspeed == 15.0

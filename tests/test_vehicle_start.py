@@ -92,7 +92,7 @@ def test_a_vehicle_within_the_offset_is_checked_and_uploaded(
 def test_no_fix_is_refused_and_the_check_can_be_skipped(
     farm: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(upload(farm, "--sim-no-fix", "--quiet")) == 19
+    assert main(upload(farm, "--sim-no-fix", "--connect-timeout-s", "2", "--quiet")) == 19
     assert one_line(capsys).endswith(
         "sortie-02.plan: the vehicle reports no position (GPS fix NO_FIX, 0 satellites), so "
         "where the sortie starts cannot be checked; not uploaded (wait for a 3D fix, or "
@@ -120,7 +120,7 @@ def test_from_vehicle_re_plans_the_first_and_last_legs_and_flies_them_safely(
     farm20: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["fly", "--sim", str(farm20), "--sortie", "3", "--sim-at", INSIDE, "--from-vehicle",
-            "--time-factor", "50"]
+            "--time-factor", "150"]
     assert main(argv) == 0
     out = capsys.readouterr().out
     routed = re.search(r"re-planned the first and last legs from where the vehicle stands "
