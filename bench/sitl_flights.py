@@ -81,8 +81,10 @@ def upload_and_fly(plan: Path, speedup: float) -> FlightRecord:
     home = (bundle.home[0], bundle.home[1], HOME_ALT_M)
     estimate = bundle_time(mission_facts(bundle)).total_s
     with simulator(bundle.firmware, home, speedup) as sim:
+        # The battery check is left out: a fresh simulator's charge says nothing of a flight
+        # time, and a sortie sized to the whole endurance needs 100 % of it.
         code, log = quietly(["upload", str(plan), "--connection", sim.url, "--set-params",
-                             "--connect-timeout-s", "60", "--quiet"])
+                             "--no-battery-check", "--connect-timeout-s", "60", "--quiet"])
         if code != 0:
             raise RuntimeError(f"upload of {plan} failed ({code}): {log}")
         return asyncio.run(fly(sim.url, bundle, 120.0 + 3.0 * estimate / speedup))
