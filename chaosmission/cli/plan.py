@@ -7,7 +7,7 @@ from pathlib import Path
 
 from chaosmission.cli.options import add_mission_options, add_plan_options
 from chaosmission.cli.planning import PlannedFolder, plan_folder
-from chaosmission.cli.printing import duration_text
+from chaosmission.cli.printing import duration_text, field_line
 from chaosmission.mission.sorties import meagre_note
 
 
@@ -25,6 +25,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"coverage counts what the camera can reach from the flyable area: "
                   f"{plan.reach.reach_area_m2:.0f} m2, {plan.reach.reach_share:.1%} of the "
                   f"{plan.reach.field_area_m2:.0f} m2 free field (fence minus no-fly zones)")
+        print(field_line(plan.local.frame, plan.local.geofence))
     if not args.quiet:
         if plan.unreachable_pieces:
             print(f"left out {plan.unreachable_m2:.0f} m2 of free area in "
