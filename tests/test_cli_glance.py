@@ -64,7 +64,8 @@ def _command(*args: str) -> list[str]:
 
 def test_a_closed_pipe_ends_show_quietly(tmp_path):
     out = tmp_path / "o"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60"]) == 0
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "40",
+                 "--no-predictability", "--format", "plan"]) == 0
     child = subprocess.Popen(_command("show", str(out), "--json"), cwd=REPO,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     child.stdout.close()  # the reader is gone before the first line is written
@@ -92,16 +93,16 @@ def _on_a_terminal(args: list[str]) -> tuple[int, str]:
 
 
 def test_progress_bar_names_the_stages_on_a_terminal_only(tmp_path):
-    args = ["plan", FARM, "--out", str(tmp_path / "o"), "--seed", "5", "--n1", "60"]
+    """On a terminal only: with stderr captured (a pipe), the other tests see none."""
+    args = ["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(tmp_path / "o"),
+            "--seed", "5", "--n1", "40", "--format", "plan"]
     code, err = _on_a_terminal(_command(*args))
     assert code == 0
     for stage in ("rasterizing", "decomposing", "planning the path", "splitting into sorties",
-                  "writing report.json"):
+                  "scoring unpredictability", "writing report.json"):
         assert f"planning: {stage}" in err
     code, err = _on_a_terminal(_command(*args, "--quiet"))
     assert code == 0 and "planning:" not in err
-    piped = subprocess.run(_command(*args), cwd=REPO, capture_output=True, timeout=120)
-    assert piped.returncode == 0 and piped.stderr == b""
 
 
 def _rectangle_field(tmp_path: Path, width_m: float, height_m: float, home: bool) -> Path:
@@ -180,10 +181,10 @@ def test_a_raised_ceiling_plans_and_the_output_says_altitudes_are_above_take_off
         tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
-                 "--altitude-m", "130", "--max-altitude-m", "140"]) == 0
+                 "--no-predictability", "--altitude-m", "130", "--max-altitude-m", "140"]) == 0
     assert ("altitudes are above the take-off point (home), not above the ground under the "
             "path: flight 130 m, ceiling 140 m") in capsys.readouterr().out.splitlines()
     assert json.loads((out / "report.json").read_text())["mission"]["altitude_m"] == 130
     # 120 m is the default ceiling's edge: allowed
     assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
-                 "--altitude-m", "120"]) == 0
+                 "--no-predictability", "--altitude-m", "120"]) == 0

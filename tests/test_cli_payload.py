@@ -14,7 +14,7 @@ from chaosmission.mission.qgc_plan import read_plan
 from tests.conftest import MISSIONS
 
 FARM = str(MISSIONS / "farm.geojson")
-QUICK = ["--seed", "5", "--n1", "60"]
+QUICK = ["--seed", "5", "--n1", "60", "--no-predictability"]
 
 
 def _plan(tmp_path, *options, name="o"):

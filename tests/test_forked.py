@@ -142,7 +142,7 @@ from chaosmission.cli.main import main
 pipeline.pooled_score = lambda *args, **kwargs: 1 / 0
 stderr = io.StringIO()
 with contextlib.redirect_stderr(stderr):
-    code = main(["plan", "missions/farm.geojson", "--seed", "3",
+    code = main(["plan", "missions/farm.geojson", "--seed", str(2 ** 64 + 3),
                  "--out", {str(tmp_path / "out")!r}])
 print(code, stderr.getvalue().strip(), os.listdir({str(tmp_path)!r}))
 """)

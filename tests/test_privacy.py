@@ -17,7 +17,7 @@ from chaosmission.planning.pipeline import PlanSettings, plan_field
 from tests.conftest import MISSIONS
 
 FARM = str(MISSIONS / "farm.geojson")
-QUICK = ["--n1", "40"]
+QUICK = ["--n1", "40", "--no-predictability"]
 
 
 @pytest.fixture

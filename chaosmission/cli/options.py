@@ -414,7 +414,8 @@ def add_link_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "target",
         metavar="FIELD_OR_DIR_OR_PLAN",
-        help="a field (.geojson/.json, planned first), a `chaosmission plan` output folder, "
+        help="a field (.geojson/.json/.kml/.kmz, planned first), a `chaosmission plan` output "
+        "folder, "
         "or a QGroundControl .plan file",
     )
     parser.add_argument(

@@ -55,9 +55,10 @@ def _duration(seconds: float) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``plan`` sub-command."""
     parser = sub.add_parser("plan", help="plan a chaotic patrol for a field",
-                            description="Plan a chaotic coverage patrol for a field (GeoJSON or "
-                                        "QGroundControl .plan) and write the plan folder.")
-    parser.add_argument("field", help="field file: GeoJSON FeatureCollection or .plan")
+                            description="Plan a chaotic coverage patrol for a field (GeoJSON, "
+                                        "KML/KMZ or QGroundControl .plan) and write the plan "
+                                        "folder.")
+    parser.add_argument("field", help="field file: GeoJSON FeatureCollection, KML/KMZ or .plan")
     parser.add_argument("--out", required=True, help="output folder (created or replaced)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar; print only the last line (sorties, flight time, "

@@ -21,7 +21,7 @@ from chaosmission.planning.pipeline import Plan
 from chaosmission.vehicle.link import LinkSettings
 from chaosmission.vehicle.sortie import Say, Sortie, load_sortie
 
-FIELD_SUFFIXES = (".geojson", ".json")
+FIELD_SUFFIXES = (".geojson", ".json", ".kml", ".kmz")
 
 
 #: Most items per mission type the vehicle stores (see VehicleSession.upload_verified).
