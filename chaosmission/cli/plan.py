@@ -26,7 +26,6 @@ def run(args: argparse.Namespace) -> int:
                   f"{plan.reach.reach_area_m2:.0f} m2, {plan.reach.reach_share:.1%} of the "
                   f"{plan.reach.field_area_m2:.0f} m2 free field (fence minus no-fly zones)")
         print(field_line(plan.local.frame, plan.local.geofence))
-    if not args.quiet:
         if plan.unreachable_pieces:
             print(f"left out {plan.unreachable_m2:.0f} m2 of free area in "
                   f"{plan.unreachable_pieces} pocket(s) that the margins cut off from the rest "
@@ -57,9 +56,10 @@ def at_a_glance(planned: PlannedFolder) -> str:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``plan`` sub-command."""
     parser = sub.add_parser("plan", help="plan a chaotic patrol for a field",
-                            description="Plan a chaotic coverage patrol for a field (GeoJSON or "
-                                        "QGroundControl .plan) and write the plan folder.")
-    parser.add_argument("field", help="field file: GeoJSON FeatureCollection or .plan")
+                            description="Plan a chaotic coverage patrol for a field (GeoJSON, "
+                                        "KML/KMZ or QGroundControl .plan) and write the plan "
+                                        "folder.")
+    parser.add_argument("field", help="field file: GeoJSON FeatureCollection, KML/KMZ or .plan")
     parser.add_argument("--out", required=True, help="output folder (created or replaced)")
     parser.add_argument("--quiet", action="store_true",
                         help="no progress bar; print only the last line (sorties, flight time, "
