@@ -9,7 +9,7 @@ before it: ``core`` (shared values and helpers) -> ``field`` (the operator's fil
 from chaosmission.core.errors import ChaosmissionError, FieldError, PlanningError, SafetyViolation
 from chaosmission.field.reader import Field, load_field
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 __all__ = [
     "ChaosmissionError",

@@ -92,6 +92,8 @@ def test_a_sortie_stopped_by_rtl_and_resumed_covers_what_the_whole_sortie_covers
         fly(port, vehicle, flavour, stop_after)
         first = len(vehicle.track)
         capsys.readouterr()
+        # An operator resumes on a fresh battery; the mock keeps the one the first half drained.
+        upload.append("--no-battery-check")
         if flavour == "px4":
             assert main([*upload, "--resume"]) == 0
             out = capsys.readouterr().out
