@@ -1,6 +1,6 @@
 """Upload speed over loopback against sitl_mock: mission items per second, with and without loss.
 
-    /work/venv/bin/python bench/upload.py [--runs 3] [--sizes 100 700] [--loss 0 0.2]
+    python bench/upload.py [--runs 3] [--sizes 100 700] [--loss 0 0.2]
                                           [--timeout-s S]
 
 For each size and loss fraction (each way), a fresh mock vehicle takes a full bundle (mission
