@@ -12,11 +12,19 @@ so far, against the plan's coverage after that sortie.
     python bench/sitl_flights.py                       # farm and lshape, both firmwares
     python bench/sitl_flights.py --field farm --firmware px4 --sorties 1
     python bench/sitl_flights.py --fit                 # refit the flight model's constants
+    python bench/sitl_flights.py --field farm --firmware ardupilot --wind 8@270 --sorties 1
+    python bench/sitl_flights.py --fit-wind            # refit ArduPilot's wind constants
 
 ``--fit`` flies calibration missions instead (random legs of 5-180 m and turns of 0-180
 degrees in a 680 m box, at 5 and 8 m/s) and fits the constants of
 chaosmission/planning/flight_model.py by least squares on every leg's time, printing them
-beside the module's. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At the
+beside the module's. ``--wind SPEED@FROM_DEG`` plans with that forecast and flies in
+ArduPilot SITL's own wind of the same speed and direction at 60 m (SIM_WIND_SPD, SIM_WIND_DIR,
+SIM_WIND_TURB 2 by default, SIM_WIND_T at its default square-root profile: 6.5 m/s at 40 m
+for 8 m/s); ``--fit-wind`` flies the 8 m/s calibration mission in that wind and fits
+ARDUPILOT_AIRSPEED_MAX_M_S (by search) and ARDUPILOT_WIND_S_PER_WAYPOINT (least squares)
+against the wind SITL really blows at the flight altitude. The simulators come from the
+CHAOSMISSION_* variables (tests/sitl.py). At the
 default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
 bench/out/sitl_flights.csv (or sitl_fit.csv).
 """
@@ -42,6 +50,7 @@ from common import REPO, write_csv  # noqa: E402
 import chaosmission.planning.flight_model as fm  # noqa: E402
 from chaosmission.cli.fly import coverage_basis  # noqa: E402
 from chaosmission.cli.main import main as cli  # noqa: E402
+from chaosmission.cli.options import wind_value  # noqa: E402
 from chaosmission.core.items import MAV, MissionBundle  # noqa: E402
 from chaosmission.field.fence import fence_items, rally_items  # noqa: E402
 from chaosmission.field.projection import LocalFrame  # noqa: E402
@@ -80,12 +89,31 @@ async def fly(url: str, bundle: MissionBundle, limit_s: float) -> FlightRecord:
         return await fly_sortie(vehicle, bundle.firmware, limit_s)
 
 
-def upload_and_fly(plan: Path, speedup: float) -> FlightRecord:
-    """A fresh simulator at the sortie's home; upload through the CLI, then fly."""
+def sim_wind(wind: fm.Wind | None, turbulence: float) -> dict[str, float]:
+    """ArduPilot SITL's parameters for ``wind`` (its speed at 60 m, SIM_WIND_T_ALT's default)."""
+    if wind is None:
+        return {}
+    return {"SIM_WIND_SPD": wind.speed_m_s, "SIM_WIND_DIR": wind.from_deg,
+            "SIM_WIND_TURB": turbulence}
+
+
+def sitl_wind_at(wind: fm.Wind, altitude_m: float) -> tuple[float, float]:
+    """The wind ArduPilot SITL blows at ``altitude_m`` (east, north): SIM_WIND_T 0, the
+    square-root profile up to SIM_WIND_T_ALT = 60 m."""
+    scale = math.sqrt(min(altitude_m, 60.0) / 60.0) * wind.speed_m_s / max(
+        wind.speed_at(altitude_m), 1e-9)
+    east, north = wind.velocity_at(altitude_m)
+    return east * scale, north * scale
+
+
+def upload_and_fly(plan: Path, speedup: float, params: dict[str, float] | None = None,
+                   wind: fm.Wind | None = None) -> FlightRecord:
+    """A fresh simulator at the sortie's home (with ``params``); upload through the CLI
+    (in ``wind``), then fly."""
     bundle = read_plan(plan)
     home = (bundle.home[0], bundle.home[1], HOME_ALT_M)
-    estimate = bundle_time(mission_facts(bundle)).total_s
-    with simulator(bundle.firmware, home, speedup) as sim:
+    estimate = bundle_time(mission_facts(bundle), wind=wind).total_s
+    with simulator(bundle.firmware, home, speedup, params) as sim:
         # The battery check is left out: a fresh simulator's charge says nothing of a flight
         # time, and a sortie sized to the whole endurance needs 100 % of it.
         code, log = quietly(["upload", str(plan), "--connection", sim.url, "--set-params",
@@ -105,11 +133,14 @@ def excursion_m(bundle: MissionBundle, record: FlightRecord) -> float:
     return float(shapely.distance(shapely.points(x[airborne], y[airborne]), line).max())
 
 
-def measure(field: str, firmware: str, sorties: int | None, speedup: float) -> list[dict]:
-    """Fly every sortie (or the first ``sorties``) of one field on one firmware."""
-    folder = OUT / "sitl" / f"{field}-{firmware}"
+def measure(field: str, firmware: str, sorties: int | None, speedup: float,
+            wind: fm.Wind | None = None, turbulence: float = 2.0) -> list[dict]:
+    """Fly every sortie (or the first ``sorties``) of one field on one firmware, planned
+    and flown in ``wind`` where given."""
+    folder = OUT / "sitl" / f"{field}-{firmware}{'' if wind is None else '-wind'}"
+    given = [] if wind is None else ["--wind", wind.text()]
     code, log = quietly(["plan", str(field_file(field)), "--seed", "5", "--firmware",
-                         firmware, "--out", str(folder)])
+                         firmware, *given, "--out", str(folder)])
     if code != 0:
         raise RuntimeError(log)
     report = json.loads((folder / "report.json").read_text())
@@ -118,7 +149,7 @@ def measure(field: str, firmware: str, sorties: int | None, speedup: float) -> l
     for entry in report["sorties"][:sorties]:
         plan = folder / f"{entry['file']}.plan"
         bundle = read_plan(plan)
-        record = upload_and_fly(plan, speedup)
+        record = upload_and_fly(plan, speedup, sim_wind(wind, turbulence), wind)
         fence, nofly = record.clearances_m(bundle)
         basis = coverage_basis(Sortie(plan, entry["sortie"], len(report["sorties"]), bundle))
         flown = flown_cells(basis.grid, basis.frame, basis.swath_m, record.lon, record.lat)
@@ -230,6 +261,41 @@ def fit(firmware: str, speedup: float) -> list[dict]:
     return rows
 
 
+def fit_wind(wind: fm.Wind, turbulence: float, speedup: float) -> list[dict]:
+    """Fly the 8 m/s calibration mission in SITL's ``wind`` and fit the wind constants."""
+    folder = OUT / "sitl" / "calibration-wind"
+    folder.mkdir(parents=True, exist_ok=True)
+    plan = calibration_plan(folder / "calibration-wind.plan", "ardupilot", 0, 8.0)
+    record = upload_and_fly(plan, speedup, sim_wind(wind, turbulence))
+    bundle = read_plan(plan)
+    facts = mission_facts(bundle)
+    blowing = sitl_wind_at(wind, facts.altitude_m)
+    measured = leg_data(bundle, record)[0]
+    legs = slice(1, len(measured) + 1)
+    waypoints = ~np.isnan(fm.polyline_legs(facts.points_xy)[1][legs])
+    best = None
+    for airspeed in np.arange(7.0, 16.01, 0.25):
+        fm.ARDUPILOT_AIRSPEED_MAX_M_S = float(airspeed)
+        model = fm.FlightModel("ardupilot", facts.speed_m_s, wind_m_s=blowing)
+        base = model.leg_times(facts.points_xy)[legs] - fm.ARDUPILOT_WIND_S_PER_WAYPOINT * (
+            math.hypot(*blowing) * waypoints)
+        extra = float(np.clip((measured - base).sum() / max(waypoints.sum(), 1) / math.hypot(
+            *blowing), 0.0, None))
+        rms = float(np.sqrt(((measured - base - extra * math.hypot(*blowing) * waypoints)
+                             ** 2).mean()))
+        if best is None or rms < best[2]:
+            best = (float(airspeed), extra, rms)
+    airspeed, extra, rms = best
+    print(f"ardupilot in wind {wind.text()} (SITL {math.hypot(*blowing):.2f} m/s at "
+          f"{facts.altitude_m:g} m, turbulence {turbulence:g}): rms {rms:.2f} s over "
+          f"{len(measured)} legs; flown {record.flown_s:.0f} s")
+    print(f"  ARDUPILOT_AIRSPEED_MAX_M_S    fitted {airspeed:8.3f}")
+    print(f"  ARDUPILOT_WIND_S_PER_WAYPOINT fitted {extra:8.3f}")
+    return [{"constant": "ARDUPILOT_AIRSPEED_MAX_M_S", "fitted": airspeed},
+            {"constant": "ARDUPILOT_WIND_S_PER_WAYPOINT", "fitted": extra},
+            {"constant": "rms_s", "fitted": rms}]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--field", action="append", choices=FIELDS)
@@ -237,7 +303,14 @@ def main() -> None:
     parser.add_argument("--sorties", type=int, default=None, help="first N sorties only")
     parser.add_argument("--speedup", type=float, default=10.0)
     parser.add_argument("--fit", action="store_true", help="refit the model's constants")
+    parser.add_argument("--wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
+                        help="plan with this forecast and fly in SITL's wind of it "
+                             "(ArduPilot only)")
+    parser.add_argument("--turbulence", type=float, default=2.0, help="SIM_WIND_TURB")
+    parser.add_argument("--fit-wind", action="store_true",
+                        help="refit ArduPilot's wind constants (default wind 8@270)")
     args = parser.parse_args()
+    wind = None if args.wind is None else fm.Wind(*args.wind)
     available = {"px4": HAVE_PX4, "ardupilot": HAVE_ARDUPILOT}
     firmwares = [f for f in (args.firmware or available) if available[f]]
     if not firmwares:
@@ -247,10 +320,17 @@ def main() -> None:
         rows = [row for firmware in firmwares for row in fit(firmware, args.speedup)]
         write_csv(str(OUT / "sitl_fit.csv"), rows)
         return
+    if args.fit_wind:
+        write_csv(str(OUT / "sitl_fit_wind.csv"),
+                  fit_wind(wind or fm.Wind(8.0, 270.0), args.turbulence, args.speedup))
+        return
+    if wind is not None:
+        firmwares = [f for f in firmwares if f == "ardupilot"]
     rows: list[dict] = []
     for field in args.field or FIELDS:
         for firmware in firmwares:
-            rows += measure(field, firmware, args.sorties, args.speedup)
+            rows += measure(field, firmware, args.sorties, args.speedup, wind,
+                            args.turbulence)
             write_csv(str(OUT / "sitl_flights.csv"), rows)  # kept as it grows
     for firmware in firmwares:
         ratios = [r["flown_over_estimate"] for r in rows if r["firmware"] == firmware]

@@ -134,3 +134,59 @@ def test_candidate_times_charge_the_turn_at_the_start() -> None:
     assert back > straight
     from_rest = model.candidate_times((50.0, 0.0), None, ends[:1])[0]
     assert from_rest > straight
+
+
+# -- wind --------------------------------------------------------------------------------
+
+def test_a_wind_forecast_is_carried_to_the_flight_altitude_and_turned_into_the_frame() -> None:
+    """A west wind (from 270) blows towards the east; the 1/7 power law from 60 m."""
+    west = fm.Wind(8.0, 270.0)
+    assert west.speed_at(fm.WIND_REFERENCE_M) == pytest.approx(8.0)
+    assert west.speed_at(40.0) == pytest.approx(8.0 * (40.0 / 60.0) ** (1.0 / 7.0))
+    east, north = west.velocity_at(60.0)
+    assert (east, north) == pytest.approx((8.0, 0.0), abs=1e-9)
+    assert fm.Wind(5.0, 0.0).velocity_at(60.0) == pytest.approx((0.0, -5.0), abs=1e-9)
+    # In a grid turned 90 degrees (x north), the east-blowing wind points along -y.
+    assert west.velocity_at(60.0, 90.0) == pytest.approx((0.0, -8.0), abs=1e-9)
+    with pytest.raises(ValueError, match="wind speed"):
+        fm.Wind(-1.0, 0.0)
+
+
+def test_ardupilot_holds_its_ground_speed_until_the_airframe_cannot() -> None:
+    """Downwind and across a moderate wind the cruise speed holds; upwind the leg is flown
+    at the top airspeed less the headwind."""
+    model = FlightModel("ardupilot", 8.0, wind_m_s=(6.0, 0.0))
+    speeds = model.ground_speeds(np.array([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)]))
+    top = fm.ARDUPILOT_AIRSPEED_MAX_M_S
+    assert speeds[0] == pytest.approx(8.0)
+    assert speeds[1] == pytest.approx(min(8.0, math.sqrt(top**2 - 36.0)))
+    assert speeds[2] == pytest.approx(min(8.0, top - 6.0))
+    # The upwind leg is the S-curve at that ground speed: L/V plus the ramp, V/A + A/J, or
+    # 2 sqrt(V/J) below A^2/J (WPNAV defaults: A 2.5 m/s2, J 1 m/s3).
+    upwind = model.leg_times(np.array([(0.0, 0.0), (-400.0, 0.0)]))[0]
+    slow = top - 6.0
+    ramp = slow / 2.5 + 2.5 if slow >= 6.25 else 2.0 * math.sqrt(slow)
+    assert upwind == pytest.approx(400.0 / slow + ramp)
+
+
+def test_px4_keeps_the_calm_air_model() -> None:
+    points = np.array([(0.0, 0.0), (300.0, 0.0), (300.0, 200.0), (0.0, 50.0)])
+    windy = FlightModel("px4", 8.0, wind_m_s=(7.0, 3.0))
+    assert not windy.windy
+    np.testing.assert_array_equal(windy.leg_times(points),
+                                  FlightModel("px4", 8.0).leg_times(points))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.floats(-300, 300), st.floats(-300, 300)), min_size=2, max_size=8),
+       st.floats(0.0, 10.0), st.floats(0.0, 360.0))
+def test_wind_never_shortens_an_ardupilot_sortie(points, speed, from_deg) -> None:
+    """Ground speed is held at most at the cruise, and the wind costs time at waypoints:
+    no polyline is flown faster in wind than in calm air; no wind is calm air exactly."""
+    polyline = np.array(points, float)
+    wind = fm.Wind(speed, from_deg).velocity_at(40.0)
+    calm = FlightModel("ardupilot", 8.0).sortie_time(polyline, 40.0, "rtl").total_s
+    windy = FlightModel("ardupilot", 8.0, wind_m_s=wind).sortie_time(polyline, 40.0, "rtl")
+    assert windy.total_s >= calm - 1e-6
+    still = FlightModel("ardupilot", 8.0, wind_m_s=(0.0, 0.0)).sortie_time(polyline, 40.0, "rtl")
+    assert still.total_s == calm

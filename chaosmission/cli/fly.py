@@ -30,10 +30,8 @@ from chaosmission.cli.options import (
 from chaosmission.cli.printing import sayer, summary_line, upload_with_bar
 from chaosmission.cli.target import Capacity, resolve_sortie, vehicle_link
 from chaosmission.core.errors import FlightFailed, PlanningError, SafetyViolation
-from chaosmission.core.items import MissionBundle
 from chaosmission.field.projection import LocalFrame, project_field
 from chaosmission.mission.exports import sortie_name
-from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.mission.sortie_geojson import sortie_path
 from chaosmission.planning.grid import Grid, rasterize, reachable
@@ -101,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
 
 def flight_line(sortie: Sortie, track: FlightRecord) -> str:
     """The flown time against the estimate, and the closest approaches against the margins."""
-    estimate = bundle_time(mission_facts(sortie.bundle)).total_s
+    estimate = sortie.flight_time().total_s
     fence, nofly = track.clearances_m(sortie.bundle)
     margins = _margins(sortie)
     parts = [f"flew {track.flown_s / 60:.1f} min from arming to disarming (estimate "
@@ -140,14 +138,14 @@ async def _upload_and_fly(
                         set_params=args.set_params, endurance_min=args.endurance_min)
         report = await upload_with_bar(vehicle, sortie, capacity, args.quiet)
         say("arming and starting the mission")
-        limit_s = flight_limit_s(sortie.bundle, args.time_factor)
+        limit_s = flight_limit_s(sortie, args.time_factor)
         track = await fly_sortie(vehicle, sortie.bundle.firmware, limit_s, bar)
     return sortie, report, track
 
 
-def flight_limit_s(bundle: MissionBundle, time_factor: float) -> float:
+def flight_limit_s(sortie: Sortie, time_factor: float) -> float:
     """Bound the flight's wall-clock time generously: twice the flight model's estimate."""
-    estimate = bundle_time(mission_facts(bundle)).total_s
+    estimate = sortie.flight_time().total_s
     return (FLIGHT_ALLOWANCE_S + 2.0 * estimate) / time_factor + 10.0
 
 

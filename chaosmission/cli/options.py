@@ -17,7 +17,7 @@ from chaosmission.mission.build import END_ACTIONS, FIRMWARES, MissionSettings
 from chaosmission.mission.exports import DEFAULT_MAX_FENCE_ITEMS, FORMATS, Exporter, FieldFit
 from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN, DEFAULT_MAX_ITEMS, SortieLimits
 from chaosmission.planning.coverage import ORDERS
-from chaosmission.planning.flight_model import FlightModel
+from chaosmission.planning.flight_model import WIND_REFERENCE_M, FlightModel, Wind
 from chaosmission.planning.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.planning.metrics import DEFAULT_SWATH_M
 from chaosmission.planning.pipeline import (
@@ -285,6 +285,10 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
                         "raise it only where you are allowed to fly higher")
     g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
                    help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
+    g.add_argument("--wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
+                   help=f"forecast wind at {WIND_REFERENCE_M:g} m: m/s and the direction it "
+                        "blows from (270: from the west); the sorties are timed and sized in "
+                        "it on ardupilot (PX4's times stay calm-air); default: calm air")
     g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
                    help="how each sortie ends: land at home (default), rtl (only where the "
                         "straight line home is safe; else the safe leg and land), or loiter "
@@ -365,6 +369,7 @@ def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
         video=bool(getattr(args, "video", False)),
         gimbal_pitch_deg=_gimbal_pitch(args),
         heading=getattr(args, "heading", None),
+        wind=wind_from(args),
     )
     check_ceiling(settings, _option(args, "max_altitude_m", DEFAULT_MAX_ALTITUDE_M))
     return settings
@@ -523,6 +528,12 @@ def wind_value(text: str) -> tuple[float, float]:
     if not (math.isfinite(speed) and speed >= 0 and math.isfinite(direction)):
         raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0 and both finite")
     return speed, direction % 360.0
+
+
+def wind_from(args: argparse.Namespace) -> Wind | None:
+    """The --wind forecast, if one was given."""
+    given = getattr(args, "wind", None)
+    return None if given is None else Wind(*given)
 
 
 def readiness_from(args: argparse.Namespace):

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from chaosmission.cli.options import add_mission_options, add_plan_options
+from chaosmission.cli.options import add_mission_options, add_plan_options, mission_settings_from
 from chaosmission.cli.planning import PlannedFolder, plan_folder
 from chaosmission.cli.printing import duration_text, field_line
+from chaosmission.mission.exports import times_assume
 from chaosmission.mission.sorties import meagre_note
 
 
@@ -36,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
             print(note)
         print(f"altitudes are above the take-off point (home), not above the ground under "
               f"the path: flight {args.altitude_m:g} m, ceiling {args.max_altitude_m:g} m")
+        print(f"flight times assume {times_assume(mission_settings_from(args))}")
         print(f"wrote {out}")
     print(at_a_glance(planned))
     return 0

@@ -187,6 +187,9 @@ def folder_text(summary: dict[str, Any]) -> str:
                      f"{patrol['length_m'] / 1000:.1f} km, "
                      f"{duration_text(patrol['flight_time_s'])} in the air; "
                      f"home: {patrol['home']}; stopped by {patrol['stopped_by']}")
+        assumed = (summary["mission"] or {}).get("flight_times_assume")
+        if assumed:
+            lines.append(f"  flight times assume {assumed}")
     if summary["sorties"]:
         lines.append(f"  {'sortie':>6} {'items':>6} {'km':>7} {'min':>6} {'end':>7} "
                      f"{'+cover':>7} {'covered':>8}")
@@ -260,7 +263,7 @@ def plan_file_text(summary: dict[str, Any]) -> str:
         f"{summary['length_m'] / 1000:.2f} km, ends with {summary['end']}",
         f"  estimated flight time: {duration_text(summary['flight_time_s'])} at "
         f"{summary['speed_m_s']:g} m/s and {summary['altitude_m']:g} m, arming to disarming, "
-        f"as {summary['firmware']} flies it with default parameters (take-off "
+        f"as {summary['firmware']} flies it in calm air with default parameters (take-off "
         f"{summary['takeoff_s']:.0f} s, landing {summary['landing_s']:.0f} s)",
         f"  fence: {fence['inclusions']} inclusion and {fence['exclusions']} exclusion "
         f"shapes, {fence['items']} items; rally points: {summary['rally']}",

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
-from chaosmission.cli.options import DEFAULT_OUT_ROOT
+from chaosmission.cli.options import DEFAULT_OUT_ROOT, wind_from
 from chaosmission.cli.planning import plan_into
 from chaosmission.core.errors import FieldError
 from chaosmission.core.items import MAV, MissionBundle
@@ -37,7 +37,7 @@ def resolve_sortie(args: argparse.Namespace, say: Say) -> Sortie:
     plan = None
     if target.is_file() and target.suffix.lower() in FIELD_SUFFIXES:
         plan, target = plan_here(args, target, say)
-    return load_sortie(target, args.sortie, say, plan)
+    return load_sortie(target, args.sortie, say, plan, wind_from(args))
 
 
 def plan_here(args: argparse.Namespace, field: Path, say: Say) -> tuple[Plan, Path]:

@@ -49,6 +49,7 @@ import numpy as np
 
 from chaosmission.core.errors import PlanningError
 from chaosmission.core.items import MAV, MissionItem, degrees_to_e7
+from chaosmission.planning.flight_model import Wind
 
 Firmware = Literal["px4", "ardupilot"]
 EndAction = Literal["land", "rtl", "loiter"]
@@ -69,7 +70,8 @@ class MissionSettings:
     ``altitude_m`` is above home. The default of 40 m keeps well below the 120 m (400 ft)
     ceiling that most open-category rules (EU 2019/947, FAA part 107) set, leaving room for
     terrain rising under the path and for barometer drift, while staying above trees and
-    most buildings. ``speed_m_s`` is the ground speed set right after take-off.
+    most buildings. ``speed_m_s`` is the ground speed set right after take-off. ``wind``
+    is the forecast the sorties are timed and sized in (None: calm air).
     """
 
     altitude_m: float = 40.0
@@ -79,6 +81,7 @@ class MissionSettings:
     video: bool = False
     gimbal_pitch_deg: float | None = None
     heading: Heading = None
+    wind: Wind | None = None
 
     def __post_init__(self) -> None:
         if self.firmware not in FIRMWARES:

@@ -55,10 +55,12 @@ from chaosmission.mission.sorties import (
     Patrol,
     Sortie,
     SortieLimits,
+    flight_model,
     plan_sorties,
 )
 from chaosmission.mission.waypoints_file import write_waypoints
 from chaosmission.planning.coverage import CoveragePath
+from chaosmission.planning.flight_model import WIND_REFERENCE_M
 from chaosmission.planning.pipeline import Plan, PlanSettings
 from chaosmission.planning.safety import check_bundle
 
@@ -403,11 +405,39 @@ class Exporter:
                         "firmware": self.settings.firmware, "formats": list(self.formats),
                         "video": self.settings.video,
                         "gimbal_pitch_deg": self.settings.gimbal_pitch_deg,
-                        "heading": self.settings.heading},
+                        "heading": self.settings.heading,
+                        "wind": wind_report(self.settings),
+                        "flight_times_assume": times_assume(self.settings)},
             "fence_fit": fence_fit_report(self.fence_fit),
             "vehicle_parameters": parameters_report(patrol_needs(
                 patrol, self.settings, plan.settings.tracking_allowance_m)),
         }
+
+
+def wind_report(settings: MissionSettings) -> dict | None:
+    """The wind the sorties were timed in, as given and at the flight altitude, and whether
+    the firmware's model uses it (None: timed in calm air)."""
+    wind = settings.wind
+    if wind is None:
+        return None
+    return {"speed_m_s": wind.speed_m_s, "from_deg": wind.from_deg,
+            "reference_altitude_m": WIND_REFERENCE_M,
+            "speed_at_altitude_m_s": round(wind.speed_at(settings.altitude_m), 3),
+            "modelled": flight_model(settings).windy}
+
+
+def times_assume(settings: MissionSettings) -> str:
+    """The air the flight times assume, in words for the operator."""
+    wind = settings.wind
+    if wind is None:
+        return "calm air (no --wind forecast given)"
+    if not flight_model(settings).windy and wind.speed_m_s > 0:
+        return (f"calm air: the wind model is fitted on ArduPilot SITL only, PX4's simulator "
+                f"has no wind, so the {wind.text()} forecast leaves {settings.firmware}'s "
+                "times as in calm air; keep a larger reserve")
+    return (f"a wind of {wind.speed_m_s:g} m/s from {wind.from_deg % 360:g} degrees at "
+            f"{WIND_REFERENCE_M:g} m, {wind.speed_at(settings.altitude_m):.1f} m/s at the "
+            f"{settings.altitude_m:g} m flight altitude")
 
 
 def sortie_name(index: int) -> str:

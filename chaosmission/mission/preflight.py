@@ -45,7 +45,12 @@ from chaosmission.core.items import MAV, MissionBundle
 from chaosmission.field.projection import LocalFrame
 from chaosmission.mission.build import MissionSettings
 from chaosmission.mission.sortie_geojson import sortie_path
-from chaosmission.planning.flight_model import FIRMWARE_PARAMETERS, FlightModel, SortieTime
+from chaosmission.planning.flight_model import (
+    FIRMWARE_PARAMETERS,
+    FlightModel,
+    SortieTime,
+    Wind,
+)
 from chaosmission.planning.safety import check_bundle
 
 # ArduPilot's WPNAV_WP_SPEED_MIN (libraries/AC_WPNav/AC_WPNav.h), in m/s.
@@ -295,11 +300,14 @@ def end_command(bundle: MissionBundle) -> str:
     return names.get(bundle.mission[-1].command, f"command {bundle.mission[-1].command}")
 
 
-def bundle_time(facts: MissionFacts, values: Mapping[str, float] | None = None) -> SortieTime:
-    """The mission's flight time, with the vehicle's parameter ``values`` where given."""
+def bundle_time(facts: MissionFacts, values: Mapping[str, float] | None = None,
+                wind: Wind | None = None) -> SortieTime:
+    """The mission's flight time, with the vehicle's parameter ``values`` where given, in
+    ``wind`` (None: calm air)."""
     known = FIRMWARE_PARAMETERS[facts.firmware]
     model = FlightModel(facts.firmware, facts.speed_m_s,
-                        {k: float(v) for k, v in (values or {}).items() if k in known})
+                        {k: float(v) for k, v in (values or {}).items() if k in known},
+                        (0.0, 0.0) if wind is None else wind.velocity_at(facts.altitude_m))
     end = facts.end if facts.end in ("land", "rtl", "loiter") else "land"
     return model.sortie_time(facts.points_xy, facts.altitude_m, end)
 

@@ -176,9 +176,12 @@ def plan_sorties(plan: Plan, limits: SortieLimits | None = None,
     return _Splitter(plan, limits or SortieLimits(), settings or MissionSettings()).run()
 
 
-def flight_model(settings: MissionSettings) -> FlightModel:
-    """The flight model a sortie flown as ``settings`` say is timed with."""
-    return FlightModel(settings.firmware, settings.speed_m_s)
+def flight_model(settings: MissionSettings, frame_deg: float = 0.0) -> FlightModel:
+    """The flight model a sortie flown as ``settings`` say is timed with, for points in a
+    frame turned ``frame_deg`` from east (the grid's), in the settings' wind."""
+    wind = (0.0, 0.0) if settings.wind is None else settings.wind.velocity_at(
+        settings.altitude_m, frame_deg)
+    return FlightModel(settings.firmware, settings.speed_m_s, wind_m_s=wind)
 
 
 class _Splitter:
@@ -201,7 +204,7 @@ class _Splitter:
             self.home_region = int(plan.path.region[0])
         self.home_gap = np.hypot(uv[:, 0] - self.home[0], uv[:, 1] - self.home[1])
         self.max_time_s = limits.endurance_min * 60.0
-        self.model = flight_model(settings)
+        self.model = flight_model(settings, plan.grid.angle_deg)
         self.path_time = cumulative_time(uv, self.model)
         self._legs: dict[int, list[Point]] = {}
         self.seen = plan.coverage_grid

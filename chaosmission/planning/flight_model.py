@@ -29,6 +29,14 @@ legs and sharp corners. This module turns a waypoint polyline into seconds, per 
   ``LAND_SPEED_HIGH``) down to ``LAND_ALT_LOW``, then at ``LAND_SPEED``. Each adds a
   constant for spool-up, landing detection and disarming, measured in SITL.
 
+**Wind** (ArduPilot only). Both firmwares hold the mission's ground speed where they can, so
+wind does not slow a leg until the airspeed it needs, the ground velocity minus the wind's,
+exceeds what the airframe reaches at its lean limit: then the leg is flown at the fastest
+ground speed that limit allows (upwind, or across a strong wind). Each waypoint also costs
+a little per m/s of wind (gusts and the drift out of the corner), fitted on ArduCopter SITL
+with a turbulent west wind. PX4 v1.15's SIH simulator has no wind, so there is nothing to
+fit a PX4 wind model on, and PX4 keeps the calm-air model.
+
 The leg before a landing or an RTL ends at rest (neither firmware blends a waypoint into a
 landing), and so does the first leg's start after take-off. The fitted constants were
 measured on PX4 v1.15 SIH and ArduCopter 4.7-dev SITL with default parameters
@@ -145,6 +153,49 @@ PX4_TAKEOFF_EXTRA_S = 3.8
 PX4_TOUCHDOWN_S = 5.4
 ARDUPILOT_TAKEOFF_EXTRA_S = 3.0
 ARDUPILOT_TOUCHDOWN_S = 3.3
+# Wind, fitted on ArduCopter SITL (frame +, ANGLE_MAX 30 degrees) in a turbulent west wind
+# (``python bench/sitl_flights.py --fit-wind``): the fastest airspeed it holds a leg at, and
+# the extra seconds per waypoint per m/s of wind at the flight altitude.
+ARDUPILOT_AIRSPEED_MAX_M_S = 11.0
+ARDUPILOT_WIND_S_PER_WAYPOINT = 0.0
+#: The height a wind forecast is given for (``--wind``), m above ground, and the exponent
+#: of the power law that carries it to the flight altitude: 1/7, the textbook profile over
+#: open land. Forecast wind is weaker below 60 m; a flat profile would overstate it, a
+#: steeper one (ArduPilot SITL's default is a square root) understate it at low altitude.
+WIND_REFERENCE_M = 60.0
+WIND_PROFILE_EXPONENT = 1.0 / 7.0
+_SLOWEST_M_S = 0.5
+
+
+@dataclass(frozen=True)
+class Wind:
+    """A wind forecast: its speed at :data:`WIND_REFERENCE_M` and the direction it blows
+    from, in degrees clockwise from north (270: a west wind, blowing towards the east)."""
+
+    speed_m_s: float
+    from_deg: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s >= 0):
+            raise ValueError(f"wind speed {self.speed_m_s} m/s: must be 0 or more")
+        if not math.isfinite(self.from_deg):
+            raise ValueError(f"wind direction {self.from_deg}: must be a number of degrees")
+
+    def speed_at(self, altitude_m: float) -> float:
+        """The wind speed at ``altitude_m`` above ground (power-law profile)."""
+        return self.speed_m_s * (max(altitude_m, 1.0) / WIND_REFERENCE_M) ** WIND_PROFILE_EXPONENT
+
+    def velocity_at(self, altitude_m: float, frame_deg: float = 0.0) -> tuple[float, float]:
+        """The air's velocity at ``altitude_m`` in a local frame whose x axis points
+        ``frame_deg`` counter-clockwise from east (0: x east, y north)."""
+        speed, towards = self.speed_at(altitude_m), math.radians(self.from_deg + 180.0)
+        east, north = speed * math.sin(towards), speed * math.cos(towards)
+        c, s = math.cos(math.radians(frame_deg)), math.sin(math.radians(frame_deg))
+        return east * c + north * s, -east * s + north * c
+
+    def text(self) -> str:
+        """How the wind is written on the command line: SPEED@FROM_DEG."""
+        return f"{self.speed_m_s:g}@{self.from_deg % 360:g}"
 
 
 @dataclass(frozen=True)
@@ -208,12 +259,15 @@ class FlightModel:
     """The flight time of one firmware at one planned speed, with the vehicle's parameters.
 
     ``params`` holds parameter values in the firmware's own units; any it does not name
-    keep their defaults (:data:`FIRMWARE_PARAMETERS`).
+    keep their defaults (:data:`FIRMWARE_PARAMETERS`). ``wind_m_s`` is the air's velocity at
+    the flight altitude in the frame of the points the model is given
+    (:meth:`Wind.velocity_at`); only the ArduPilot model uses it (see the module's notes).
     """
 
     firmware: str
     speed_m_s: float
     params: Mapping[str, float] = field(default_factory=dict)
+    wind_m_s: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         if self.firmware not in FIRMWARES:
@@ -235,6 +289,26 @@ class FlightModel:
         return self.speed_m_s
 
     @cached_property
+    def windy(self) -> bool:
+        """Whether the legs are timed in wind (ArduPilot with a wind given)."""
+        return self.firmware == "ardupilot" and math.hypot(*self.wind_m_s) > 0.0
+
+    def ground_speeds(self, delta: np.ndarray) -> np.ndarray:
+        """The ground speed each leg (direction ``delta``, rows of dx, dy) is flown at: the
+        cruise speed, or in wind the fastest the airframe's top airspeed allows along it."""
+        delta = np.asarray(delta, float).reshape(-1, 2)
+        cruise = np.full(len(delta), self.cruise_m_s)
+        if not self.windy:
+            return cruise
+        length = np.maximum(np.hypot(delta[:, 0], delta[:, 1]), 1e-9)
+        wx, wy = self.wind_m_s
+        along = (delta[:, 0] * wx + delta[:, 1] * wy) / length
+        across = (delta[:, 0] * wy - delta[:, 1] * wx) / length
+        air = ARDUPILOT_AIRSPEED_MAX_M_S
+        reachable = along + np.sqrt(np.maximum(air * air - across * across, 0.0))
+        return np.clip(reachable, _SLOWEST_M_S, cruise)
+
+    @cached_property
     def acceptance_radius_m(self) -> float:
         """How far from a waypoint the vehicle turns for the next one."""
         return self.value("NAV_ACC_RAD" if self.firmware == "px4" else "WPNAV_RADIUS")
@@ -243,9 +317,10 @@ class FlightModel:
 
     def leg_times(self, points: np.ndarray) -> np.ndarray:
         """Seconds of each leg of a waypoint polyline flown at rest at both ends."""
-        if len(np.asarray(points).reshape(-1, 2)) < 2:
+        points = np.asarray(points, float).reshape(-1, 2)
+        if len(points) < 2:
             return np.zeros(0)
-        return self._legs(*polyline_legs(points), chained=True)
+        return self._legs(*polyline_legs(points), np.diff(points, axis=0), chained=True)
 
     def candidate_times(self, start: tuple[float, float], previous: tuple[float, float] | None,
                         ends: np.ndarray) -> np.ndarray:
@@ -262,15 +337,17 @@ class FlightModel:
             outgoing = np.arctan2(delta[:, 1], delta[:, 0])
             turn = _turn_deg(outgoing - incoming)
             turn = np.where(lengths < 1e-9, 180.0, turn)
-        return self._legs(lengths, turn, np.full(len(ends), 90.0))
+        return self._legs(lengths, turn, np.full(len(ends), 90.0), delta)
 
     def _legs(self, lengths: np.ndarray, start_turn: np.ndarray, end_turn: np.ndarray,
-              chained: bool = False) -> np.ndarray:
+              delta: np.ndarray, chained: bool = False) -> np.ndarray:
         """Leg times; ``start_turn``/``end_turn`` are the heading changes at either end
-        (:data:`REST` where the vehicle is at rest); ``chained`` for consecutive legs."""
+        (:data:`REST` where the vehicle is at rest), ``delta`` each leg's (dx, dy);
+        ``chained`` for consecutive legs."""
         if self.firmware == "px4":
             return self._px4_legs(lengths, start_turn, end_turn, chained)
-        return self._ardupilot_legs(lengths, start_turn, end_turn, chained)
+        return self._ardupilot_legs(lengths, start_turn, end_turn, chained,
+                                    self.ground_speeds(delta))
 
     def _px4_corner_speed(self, turn_deg: np.ndarray) -> np.ndarray:
         """PX4's speed through a corner (computeMaxSpeedInWaypoint), 0 for a reversal."""
@@ -372,36 +449,39 @@ class FlightModel:
         return (base, corner, corner * scale, turn * scale, lag * scale), final
 
     def _ardupilot_legs(self, lengths: np.ndarray, start_turn: np.ndarray,
-                        end_turn: np.ndarray, chained: bool) -> np.ndarray:
-        """Each leg's rest-to-rest S-curve, minus half the blend at each end. A blend lasts
-        at most the shorter of the two legs' ramps: known for consecutive legs
-        (``chained``), else the leg is taken to match its neighbours."""
-        v_max, accel, jerk = self.cruise_m_s, self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
-        full_s = v_max / accel + accel / jerk if v_max >= accel * accel / jerk else (
-            2.0 * math.sqrt(v_max / jerk))
+                        end_turn: np.ndarray, chained: bool, v_max: np.ndarray) -> np.ndarray:
+        """Each leg's rest-to-rest S-curve up to its ground speed ``v_max``, minus half the
+        blend at each end. A blend lasts at most the shorter of the two legs' ramps: known
+        for consecutive legs (``chained``), else the leg is taken to match its neighbours."""
+        accel, jerk = self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
+        full_s = _ramp_s(v_max, accel, jerk)
         full_m = v_max * full_s / 2.0
         low = _largest_not_over(  # peak speed of legs too short to reach the cruise
-            lambda v: v * _ramp_s(v, accel, jerk) > lengths, np.zeros_like(lengths),
-            np.full_like(lengths, v_max))
+            lambda v: v * _ramp_s(v, accel, jerk) > lengths, np.zeros_like(lengths), v_max)
         short = lengths < 2.0 * full_m
         ramp_s = np.where(short, _ramp_s(low, accel, jerk), full_s)
         rest_to_rest = np.where(short, 2.0 * ramp_s, lengths / v_max + full_s)
         if chained:
             shared = np.minimum(ramp_s[:-1], ramp_s[1:])
-            blend = self._ardupilot_blend(end_turn[:-1], shared)
+            blend = self._ardupilot_blend(end_turn[:-1], shared,
+                                          np.minimum(v_max[:-1], v_max[1:]))
             start_blend = np.concatenate([[0.0], blend])
             end_blend = np.concatenate([blend, [0.0]])
         else:
-            start_blend = self._ardupilot_blend(start_turn, ramp_s)
-            end_blend = self._ardupilot_blend(end_turn, ramp_s)
-        return rest_to_rest - (start_blend + end_blend) / 2.0 + ARDUPILOT_WAYPOINT_S * (
+            start_blend = self._ardupilot_blend(start_turn, ramp_s, v_max)
+            end_blend = self._ardupilot_blend(end_turn, ramp_s, v_max)
+        per_waypoint = ARDUPILOT_WAYPOINT_S + ARDUPILOT_WIND_S_PER_WAYPOINT * math.hypot(
+            *self.wind_m_s)
+        return rest_to_rest - (start_blend + end_blend) / 2.0 + per_waypoint * (
             ~np.isnan(start_turn))
 
-    def _ardupilot_blend(self, turn_deg: np.ndarray, longest: np.ndarray) -> np.ndarray:
+    def _ardupilot_blend(self, turn_deg: np.ndarray, longest: np.ndarray,
+                         v_max: np.ndarray) -> np.ndarray:
         """The overlap of two legs at a corner (SCurve::advance_target_along_track): the
         longest tau for which, tau / 2 into the blend, the two legs' summed position offset
         stays within WPNAV_RADIUS, their summed speed below the cruise speed and their
-        summed acceleration below WPNAV_ACCEL_C. 0 at rest (:data:`REST`)."""
+        summed acceleration below WPNAV_ACCEL_C, for legs flown at ``v_max``. 0 at rest
+        (:data:`REST`)."""
         accel, jerk = self.value("WPNAV_ACCEL"), self.value("WPNAV_JERK")
         corner_accel = self.value("WPNAV_ACCEL_C") or 2.0 * accel
         half = np.radians(turn_deg) / 2.0
@@ -418,7 +498,7 @@ class FlightModel:
                              jerk * ramp_up**2 / 2.0 + accel * (t - ramp_up))
             acc = np.where(on_ramp, jerk * t, accel)
             return ((2.0 * dist * sin_h < self.acceptance_radius_m)
-                    & (2.0 * speed * cos_h < self.cruise_m_s)
+                    & (2.0 * speed * cos_h < v_max)
                     & (2.0 * acc * sin_h < corner_accel))
 
         low = _largest_not_over(lambda tau: ~fits(tau), np.zeros_like(longest), longest)
@@ -458,12 +538,15 @@ class FlightModel:
         """The climb rate of automatic flight above the take-off's slow first metres."""
         return self.value("MPC_Z_V_AUTO_UP" if self.firmware == "px4" else "WPNAV_SPEED_UP")
 
-    def rtl_s(self, distance_m: float, altitude_m: float) -> float:
-        """An RTL from ``distance_m`` away at ``altitude_m``: climb, fly home, land."""
+    def rtl_s(self, distance_m: float, altitude_m: float,
+              heading: tuple[float, float] = (1.0, 0.0)) -> float:
+        """An RTL from ``distance_m`` away at ``altitude_m``, home lying along ``heading``
+        (a direction in the model's frame, for the wind): climb, fly home, land."""
         top = self.return_altitude_m(altitude_m)
         climb = (top - altitude_m) / self.climb_rate_m_s
-        home = FlightModel(self.firmware, self.rtl_speed_m_s, self.params)
-        leg = float(home.leg_times(np.array([[0.0, 0.0], [distance_m, 0.0]])).sum())
+        home = FlightModel(self.firmware, self.rtl_speed_m_s, self.params, self.wind_m_s)
+        unit = np.asarray(heading, float) / max(math.hypot(*heading), 1e-9)
+        leg = float(home.leg_times(np.array([[0.0, 0.0], distance_m * unit])).sum())
         if self.firmware == "px4":
             low = min(top, self.value("RTL_DESCEND_ALT"))
             descent = (top - low) / self.value("MPC_Z_V_AUTO_DN")
@@ -500,7 +583,8 @@ class FlightModel:
         points = np.asarray(points, float).reshape(-1, 2)
         legs = float(self.sortie_legs(points, end).sum())
         if end == "rtl" and len(points) >= 3:
-            landing = self.rtl_s(float(np.hypot(*(points[-1] - points[-2]))), altitude_m)
+            way_home = points[-1] - points[-2]
+            landing = self.rtl_s(float(np.hypot(*way_home)), altitude_m, tuple(way_home))
         else:
             landing = self.landing_s(altitude_m)
         return SortieTime(self.takeoff_s(altitude_m), legs, landing)

@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass, replace
 
 from chaosmission.core.errors import BatteryTooLow, SafetyViolation, VehicleElsewhere
-from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.planning.safety import check_bundle
 from chaosmission.vehicle.session import VehicleSession
 from chaosmission.vehicle.sortie import Say, Sortie, planned_endurance_min
@@ -129,7 +128,7 @@ def required_charge(flight_s: float, endurance_min: float) -> float:
 async def _check_charge(vehicle: VehicleSession, sortie: Sortie, endurance_min: float | None,
                         say: Say) -> None:
     endurance = planned_endurance_min(sortie, endurance_min)
-    flight_s = bundle_time(mission_facts(sortie.bundle)).total_s
+    flight_s = sortie.flight_time().total_s
     needed = required_charge(flight_s, endurance)
     charge = await read_charge(vehicle)
     name = str(sortie.path)

@@ -10,14 +10,20 @@ import json
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from chaosmission.core.errors import FieldError, SafetyViolation
 from chaosmission.core.items import MissionBundle
-from chaosmission.mission.preflight import MissionFacts, bundle_time, legs_clearance_m
+from chaosmission.mission.preflight import (
+    MissionFacts,
+    bundle_time,
+    legs_clearance_m,
+    mission_facts,
+)
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN
+from chaosmission.planning.flight_model import SortieTime, Wind
 from chaosmission.planning.pipeline import Plan
 from chaosmission.planning.safety import check_bundle
 
@@ -37,13 +43,27 @@ class Sortie:
     bundle: MissionBundle
     #: The plan, only when this run planned the field itself.
     plan: Plan | None = None
+    #: The wind it is flown in: the one given to this command, else its plan's.
+    wind: Wind | None = None
+
+    def flight_time(self, values: dict[str, float] | None = None) -> SortieTime:
+        """Its modelled flight time in its wind, with the vehicle's parameter ``values``
+        where given."""
+        return bundle_time(mission_facts(self.bundle), values, self.wind)
 
 
-def load_sortie(target: Path, number: int | None, say: Say, plan: Plan | None = None) -> Sortie:
+def load_sortie(target: Path, number: int | None, say: Say, plan: Plan | None = None,
+                wind: Wind | None = None) -> Sortie:
     """Read sortie ``number`` (default: the first) of a plan folder, or a single .plan file.
 
-    ``plan`` is the plan the folder was just written from, when the command planned it.
+    ``plan`` is the plan the folder was just written from, when the command planned it;
+    ``wind`` the forecast given to this command (None: the plan's, else calm air).
     """
+    sortie = _read_sortie(target, number, say, plan)
+    return replace(sortie, wind=wind if wind is not None else planned_wind(sortie))
+
+
+def _read_sortie(target: Path, number: int | None, say: Say, plan: Plan | None) -> Sortie:
     if target.is_file() and target.suffix.lower() == ".plan":
         if number not in (None, 1):
             raise FieldError(f"{target} is a single sortie; --sortie {number} does not apply")
@@ -102,12 +122,22 @@ def tracking_allowance(sortie: Sortie) -> float:
     return legs_clearance_m(sortie.bundle)
 
 
+def planned_wind(sortie: Sortie) -> Wind | None:
+    """The wind the sortie's plan was timed in (its report.json), if any."""
+    given = ((plan_report(sortie) or {}).get("mission") or {}).get("wind")
+    try:
+        return None if given is None else Wind(float(given["speed_m_s"]),
+                                                float(given["from_deg"]))
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 def endurance_problem(sortie: Sortie, facts: MissionFacts, values: dict[str, float],
                       endurance_min: float | None) -> list[str]:
     """A line if the sortie, timed with the vehicle's own flight parameters, outlasts the
     endurance it was planned for (its report's, else ``endurance_min``, else the default)."""
     endurance = planned_endurance_min(sortie, endurance_min)
-    seconds = bundle_time(facts, values).total_s
+    seconds = bundle_time(facts, values, sortie.wind).total_s
     if seconds <= endurance * 60.0:
         return []
     return [f"flight time: {sortie.path.name} takes {seconds / 60:.1f} min with this vehicle's "

@@ -1,0 +1,76 @@
+"""A wind forecast: how it reaches the sorties' times, the report and the vehicle commands."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from chaosmission.cli.main import main
+from chaosmission.planning.flight_model import Wind
+from chaosmission.vehicle.sortie import load_sortie
+from tests.conftest import MISSIONS
+
+FIELD = str(MISSIONS / "farm.geojson")
+PARTIAL = ["--seed", "5", "--until-coverage", "0.3", "--no-predictability"]
+
+
+@pytest.fixture(scope="module")
+def ardupilot_folders(tmp_path_factory) -> tuple:
+    """The same partial ArduPilot plan of the farm, in calm air and in a west wind."""
+    root = tmp_path_factory.mktemp("wind")
+    calm, windy = root / "calm", root / "windy"
+    common = ["plan", FIELD, *PARTIAL, "--firmware", "ardupilot", "--quiet"]
+    assert main([*common, "--out", str(calm)]) == 0
+    assert main([*common, "--wind", "8@270", "--out", str(windy)]) == 0
+    return calm, windy
+
+
+def _report(folder) -> dict:
+    return json.loads((folder / "report.json").read_text())
+
+
+def test_the_sorties_are_timed_and_sized_in_the_wind(ardupilot_folders) -> None:
+    """The path is the same (the wind changes the timing, not the chaotic choice); the
+    sorties take longer in wind, so more of them fly it, each within the endurance."""
+    calm, windy = (_report(f) for f in ardupilot_folders)
+    assert calm["waypoints"] == windy["waypoints"]
+    assert calm["mission"]["wind"] is None
+    assert calm["mission"]["flight_times_assume"].startswith("calm air")
+    wind = windy["mission"]["wind"]
+    assert wind["speed_m_s"] == 8.0 and wind["from_deg"] == 270.0 and wind["modelled"]
+    assert wind["speed_at_altitude_m_s"] == pytest.approx(Wind(8, 270).speed_at(40.0), abs=1e-3)
+    assert windy["mission"]["flight_times_assume"].startswith("a wind of 8 m/s from 270")
+    assert windy["patrol"]["flight_time_s"] > 1.1 * calm["patrol"]["flight_time_s"]
+    assert len(windy["sorties"]) >= len(calm["sorties"])
+    assert all(s["flight_time_s"] <= 20 * 60 for s in windy["sorties"])
+
+
+def test_a_vehicle_command_times_the_sortie_in_its_plans_wind_unless_given_another(
+        ardupilot_folders) -> None:
+    calm, windy = ardupilot_folders
+    quiet = lambda _text: None  # noqa: E731
+    planned = load_sortie(windy, 1, quiet)
+    assert planned.wind == Wind(8.0, 270.0)
+    stronger = load_sortie(windy, 1, quiet, wind=Wind(12.0, 270.0))
+    in_calm = load_sortie(calm, 1, quiet)
+    assert in_calm.wind is None
+    assert (stronger.flight_time().total_s > planned.flight_time().total_s
+            > in_calm.flight_time().total_s)
+
+
+def test_px4_says_its_times_stay_calm_air(tmp_path, capsys) -> None:
+    assert main(["plan", FIELD, *PARTIAL, "--wind", "8@270", "--out", str(tmp_path / "p")]) == 0
+    out = capsys.readouterr().out
+    assert "flight times assume calm air: the wind model is fitted on ArduPilot SITL only" in out
+    assert _report(tmp_path / "p")["mission"]["wind"]["modelled"] is False
+
+
+@pytest.mark.parametrize("given", ["8", "8@", "fast@270", "-3@90", "nan@10"])
+def test_a_malformed_wind_is_refused_in_one_line(given, tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["plan", FIELD, "--wind", given, "--out", str(tmp_path / "x")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--wind" in err[-1] and "Traceback" not in "".join(err)
+    assert not (tmp_path / "x").exists()
