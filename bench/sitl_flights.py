@@ -22,11 +22,11 @@ beside the module's. ``--wind SPEED@FROM_DEG`` plans with that forecast and flie
 ArduPilot SITL's own wind of the same speed and direction at 60 m (SIM_WIND_SPD, SIM_WIND_DIR,
 SIM_WIND_TURB 2 by default, SIM_WIND_T at its default square-root profile: 6.5 m/s at 40 m
 for 8 m/s); ``--fit-wind`` flies the 8 m/s calibration mission in that wind and fits
-ARDUPILOT_AIRSPEED_MAX_M_S (by search) and ARDUPILOT_WIND_S_PER_WAYPOINT (least squares)
-against the wind SITL really blows at the flight altitude. The simulators come from the
-CHAOSMISSION_* variables (tests/sitl.py). At the
-default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
-bench/out/sitl_flights.csv (or sitl_fit.csv).
+ARDUPILOT_AIRSPEED_MAX_M_S (by search, on every leg's time) and what a constant cost per
+waypoint would add (least squares, at least 0), against the wind SITL really blows at the
+flight altitude. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At
+the default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
+bench/out/sitl_flights.csv (or sitl_fit.csv, sitl_fit_wind.csv).
 """
 
 from __future__ import annotations
@@ -277,23 +277,22 @@ def fit_wind(wind: fm.Wind, turbulence: float, speedup: float) -> list[dict]:
     for airspeed in np.arange(7.0, 16.01, 0.25):
         fm.ARDUPILOT_AIRSPEED_MAX_M_S = float(airspeed)
         model = fm.FlightModel("ardupilot", facts.speed_m_s, wind_m_s=blowing)
-        base = model.leg_times(facts.points_xy)[legs] - fm.ARDUPILOT_WIND_S_PER_WAYPOINT * (
-            math.hypot(*blowing) * waypoints)
-        extra = float(np.clip((measured - base).sum() / max(waypoints.sum(), 1) / math.hypot(
-            *blowing), 0.0, None))
-        rms = float(np.sqrt(((measured - base - extra * math.hypot(*blowing) * waypoints)
-                             ** 2).mean()))
+        base = model.leg_times(facts.points_xy)[legs]
+        extra = max(float((measured - base).sum()) / max(int(waypoints.sum()), 1), 0.0)
+        rms = float(np.sqrt(((measured - base - extra * waypoints) ** 2).mean()))
+        whole = model.sortie_time(facts.points_xy, facts.altitude_m, facts.end).total_s
         if best is None or rms < best[2]:
-            best = (float(airspeed), extra, rms)
-    airspeed, extra, rms = best
+            best = (float(airspeed), extra, rms, record.flown_s / whole)
+    airspeed, extra, rms, ratio = best
     print(f"ardupilot in wind {wind.text()} (SITL {math.hypot(*blowing):.2f} m/s at "
           f"{facts.altitude_m:g} m, turbulence {turbulence:g}): rms {rms:.2f} s over "
-          f"{len(measured)} legs; flown {record.flown_s:.0f} s")
-    print(f"  ARDUPILOT_AIRSPEED_MAX_M_S    fitted {airspeed:8.3f}")
-    print(f"  ARDUPILOT_WIND_S_PER_WAYPOINT fitted {extra:8.3f}")
+          f"{len(measured)} legs; flown {record.flown_s:.0f} s, flown / fitted model {ratio:.3f}")
+    print(f"  ARDUPILOT_AIRSPEED_MAX_M_S   fitted {airspeed:8.3f}")
+    print(f"  a cost per waypoint would be {extra:8.3f} s")
     return [{"constant": "ARDUPILOT_AIRSPEED_MAX_M_S", "fitted": airspeed},
-            {"constant": "ARDUPILOT_WIND_S_PER_WAYPOINT", "fitted": extra},
-            {"constant": "rms_s", "fitted": rms}]
+            {"constant": "cost_per_waypoint_s", "fitted": extra},
+            {"constant": "rms_s", "fitted": rms}, {"constant": "flown_over_model",
+                                                     "fitted": ratio}]
 
 
 def main() -> None:

@@ -139,10 +139,16 @@ def test_candidate_times_charge_the_turn_at_the_start() -> None:
 # -- wind --------------------------------------------------------------------------------
 
 def test_a_wind_forecast_is_carried_to_the_flight_altitude_and_turned_into_the_frame() -> None:
-    """A west wind (from 270) blows towards the east; the 1/7 power law from 60 m."""
+    """A west wind (from 270) blows towards the east; below 60 m it weakens as the square
+    root of the height (ArduPilot SITL's profile), above it stays as at 60 m."""
     west = fm.Wind(8.0, 270.0)
     assert west.speed_at(fm.WIND_REFERENCE_M) == pytest.approx(8.0)
-    assert west.speed_at(40.0) == pytest.approx(8.0 * (40.0 / 60.0) ** (1.0 / 7.0))
+    assert west.speed_at(40.0) == pytest.approx(8.0 * math.sqrt(40.0 / 60.0))
+    assert west.speed_at(100.0) == pytest.approx(8.0)
+    at_flight = fm.Wind(6.5, 270.0, height_m=40.0)
+    assert at_flight.speed_at(40.0) == pytest.approx(6.5)
+    assert at_flight.speed_at(60.0) == pytest.approx(6.5 / math.sqrt(40.0 / 60.0))
+    assert at_flight.text() == "6.5@270@40" and west.text() == "8@270"
     east, north = west.velocity_at(60.0)
     assert (east, north) == pytest.approx((8.0, 0.0), abs=1e-9)
     assert fm.Wind(5.0, 0.0).velocity_at(60.0) == pytest.approx((0.0, -5.0), abs=1e-9)

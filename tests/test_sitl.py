@@ -21,6 +21,7 @@ from chaosmission.cli.main import main
 from chaosmission.core.items import MAV
 from chaosmission.mission.preflight import bundle_time, mission_facts
 from chaosmission.mission.qgc_plan import read_plan
+from chaosmission.planning.flight_model import Wind
 from chaosmission.vehicle.flight import FlightRecord, fly_sortie
 from chaosmission.vehicle.link import LinkSettings
 from chaosmission.vehicle.session import open_vehicle
@@ -72,10 +73,11 @@ def _coverage(folder: Path, number: int, *records: FlightRecord) -> float:
     return share(folder, number, np.logical_or.reduce(cells))
 
 
-def _check_flight(folder: Path, record: FlightRecord, number: int = 1) -> None:
+def _check_flight(folder: Path, record: FlightRecord, number: int = 1,
+                  wind: Wind | None = None) -> None:
     plan = folder / f"sortie-{number:02d}.plan"
     bundle = read_plan(plan)
-    estimate = bundle_time(mission_facts(bundle)).total_s
+    estimate = bundle_time(mission_facts(bundle), wind=wind).total_s
     report = json.loads((folder / "report.json").read_text())
     assert estimate == pytest.approx(report["sorties"][number - 1]["flight_time_s"], abs=0.1)
     assert 0.90 <= record.flown_s / estimate <= 1.05, (record.flown_s, estimate)
@@ -143,6 +145,30 @@ def test_ardupilot_refuses_then_sets_its_parameters_and_flies_a_sortie_as_estima
         record = asyncio.run(_fly(sim.url, folder / "sortie-01.plan"))
         print(_fly_rtl_ending(tmp_path, "ardupilot", sim.url, 1))
     _check_flight(folder, record)
+
+
+#: ArduPilot SITL's wind for a forecast of 8 m/s from the west at 60 m, with turbulence; its
+#: default square-root profile (SIM_WIND_T 0) blows about 6.5 m/s at the 40 m flight altitude.
+SITL_WEST_WIND = {"SIM_WIND_SPD": 8.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_TURB": 2.0}
+
+
+@needs_ardupilot
+def test_ardupilot_flies_a_sortie_planned_for_a_west_wind_in_that_wind_as_estimated(
+    tmp_path: Path
+) -> None:
+    folder = _plan(tmp_path, "ardupilot", "--wind", "8@270")
+    plan = folder / "sortie-01.plan"
+    with simulator("ardupilot", HOME, SPEEDUP, SITL_WEST_WIND) as sim:
+        argv = ["upload", str(folder), "--connection", sim.url, "--connect-timeout-s", "60",
+                "--set-params", "--no-battery-check", "--quiet"]
+        assert main(argv) == 0
+        record = asyncio.run(_fly(sim.url, plan))
+    calm = bundle_time(mission_facts(read_plan(plan))).total_s
+    _check_flight(folder, record, wind=Wind(8.0, 270.0))
+    estimate = bundle_time(mission_facts(read_plan(plan)), wind=Wind(8.0, 270.0)).total_s
+    print(f"ArduCopter SITL in an 8 m/s west wind: flown/estimate "
+          f"{record.flown_s / estimate:.3f} ({record.flown_s:.0f} s / {estimate:.0f} s; calm-air "
+          f"estimate {calm:.0f} s), fence/no-fly {record.clearances_m(read_plan(plan))}")
 
 
 PAYLOAD = ["--camera-fov-deg", "60", "--video", "--gimbal-pitch-deg", "-90", "--heading",

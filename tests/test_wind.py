@@ -17,10 +17,12 @@ PARTIAL = ["--seed", "5", "--until-coverage", "0.3", "--no-predictability"]
 
 @pytest.fixture(scope="module")
 def ardupilot_folders(tmp_path_factory) -> tuple:
-    """The same partial ArduPilot plan of the farm, in calm air and in a west wind."""
+    """The same partial ArduPilot plan of the farm (the same tracking allowance), in calm
+    air and in a west wind."""
     root = tmp_path_factory.mktemp("wind")
     calm, windy = root / "calm", root / "windy"
-    common = ["plan", FIELD, *PARTIAL, "--firmware", "ardupilot", "--quiet"]
+    common = ["plan", FIELD, *PARTIAL, "--firmware", "ardupilot", "--quiet",
+              "--tracking-allowance-m", "2"]
     assert main([*common, "--out", str(calm)]) == 0
     assert main([*common, "--wind", "8@270", "--out", str(windy)]) == 0
     return calm, windy
@@ -44,6 +46,16 @@ def test_the_sorties_are_timed_and_sized_in_the_wind(ardupilot_folders) -> None:
     assert windy["patrol"]["flight_time_s"] > 1.1 * calm["patrol"]["flight_time_s"]
     assert len(windy["sorties"]) >= len(calm["sorties"])
     assert all(s["flight_time_s"] <= 20 * 60 for s in windy["sorties"])
+
+
+def test_the_tracking_allowance_grows_with_the_wind_at_the_flight_altitude(tmp_path) -> None:
+    """2 m on ArduPilot in calm air, 0.1 m more per m/s of wind at 40 m (6.5 m/s there for
+    8 m/s at 60 m), and the plan keeps it from the fence."""
+    assert main(["plan", FIELD, *PARTIAL, "--firmware", "ardupilot", "--wind", "8@270",
+                 "--quiet", "--out", str(tmp_path / "w")]) == 0
+    report = _report(tmp_path / "w")
+    assert report["tracking_allowance_m"] == pytest.approx(2.7)
+    assert report["gate"]["min_fence_clearance_m"] >= report["fence_margin_m"] + 2.7 - 1e-6
 
 
 def test_a_vehicle_command_times_the_sortie_in_its_plans_wind_unless_given_another(

@@ -190,7 +190,9 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
     firmware = getattr(args, "firmware", None) or PlanSettings.firmware
     allowance = getattr(args, "tracking_allowance_m", None)
     if allowance is None:
-        allowance = tracking_allowance(firmware)
+        wind = wind_from(args)
+        allowance = tracking_allowance(firmware, 0.0 if wind is None else wind.speed_at(
+            _option(args, "altitude_m", _DEFAULTS.altitude_m)))
     elif not (math.isfinite(allowance) and allowance >= 0):
         raise UsageError("--tracking-allowance-m must be a finite distance >= 0")
     speed = getattr(args, "speed_m_s", None) or PlanSettings.speed_m_s
@@ -285,10 +287,11 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
                         "raise it only where you are allowed to fly higher")
     g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
                    help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
-    g.add_argument("--wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
-                   help=f"forecast wind at {WIND_REFERENCE_M:g} m: m/s and the direction it "
-                        "blows from (270: from the west); the sorties are timed and sized in "
-                        "it on ardupilot (PX4's times stay calm-air); default: calm air")
+    g.add_argument("--wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG[@M]",
+                   help=f"forecast wind: m/s, the direction it blows from (270: from the "
+                        f"west) and the height it is for (default {WIND_REFERENCE_M:g} m); "
+                        "ardupilot sorties are timed and sized in it (PX4's times stay "
+                        "calm-air) and the tracking allowance grows with it; default: calm air")
     g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
                    help="how each sortie ends: land at home (default), rtl (only where the "
                         "straight line home is safe; else the safe leg and land), or loiter "
@@ -504,7 +507,7 @@ def add_sim_options(parser: argparse.ArgumentParser) -> None:
                    help="the mock's battery charge in percent (default 100); -1: none reported")
     g.add_argument("--sim-no-fix", action="store_true",
                    help="the mock vehicle has no GPS fix")
-    g.add_argument("--sim-wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
+    g.add_argument("--sim-wind", type=_wind_at_vehicle, default=None, metavar="SPEED@FROM_DEG",
                    help="wind at the mock vehicle: m/s and the direction it blows from")
 
 
@@ -518,16 +521,30 @@ def _latlon(text: str) -> tuple[float, float]:
     return lat, lon
 
 
-def wind_value(text: str) -> tuple[float, float]:
-    """``SPEED@FROM_DEG``: wind speed in m/s and the direction it blows from, in degrees."""
+def wind_value(text: str) -> tuple[float, ...]:
+    """``SPEED@FROM_DEG[@HEIGHT_M]``: wind speed in m/s, the direction it blows from in
+    degrees and, optionally, the height above ground it was measured or forecast at."""
     try:
-        speed, direction = (float(part) for part in text.split("@"))
+        parts = tuple(float(part) for part in text.split("@"))
     except ValueError:
+        parts = ()
+    if len(parts) not in (2, 3):
         raise argparse.ArgumentTypeError(
-            f"expected SPEED@FROM_DEG (m/s @ degrees it blows from), got {text!r}") from None
-    if not (math.isfinite(speed) and speed >= 0 and math.isfinite(direction)):
-        raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0 and both finite")
-    return speed, direction % 360.0
+            f"expected SPEED@FROM_DEG[@HEIGHT_M] (m/s @ degrees it blows from @ metres above "
+            f"ground, default {WIND_REFERENCE_M:g}), got {text!r}")
+    speed, direction, *height = parts
+    if not (all(map(math.isfinite, parts)) and speed >= 0 and all(h > 0 for h in height)):
+        raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0, the height above "
+                                         "0, and all of them finite")
+    return (speed, direction % 360.0, *height)
+
+
+def _wind_at_vehicle(text: str) -> tuple[float, float]:
+    """``SPEED@FROM_DEG``: the wind where the mock vehicle flies (no height: it is there)."""
+    value = wind_value(text)
+    if len(value) != 2:
+        raise argparse.ArgumentTypeError(f"expected SPEED@FROM_DEG, got {text!r}")
+    return value[0], value[1]
 
 
 def wind_from(args: argparse.Namespace) -> Wind | None:

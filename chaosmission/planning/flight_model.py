@@ -32,10 +32,10 @@ legs and sharp corners. This module turns a waypoint polyline into seconds, per 
 **Wind** (ArduPilot only). Both firmwares hold the mission's ground speed where they can, so
 wind does not slow a leg until the airspeed it needs, the ground velocity minus the wind's,
 exceeds what the airframe reaches at its lean limit: then the leg is flown at the fastest
-ground speed that limit allows (upwind, or across a strong wind). Each waypoint also costs
-a little per m/s of wind (gusts and the drift out of the corner), fitted on ArduCopter SITL
-with a turbulent west wind. PX4 v1.15's SIH simulator has no wind, so there is nothing to
-fit a PX4 wind model on, and PX4 keeps the calm-air model.
+ground speed that limit allows (upwind, or across a strong wind): that top airspeed is the
+one constant, fitted on ArduCopter SITL in a turbulent west wind. PX4 v1.15's SIH simulator
+has no wind, so there is nothing to fit a PX4 wind model on, and PX4 keeps the calm-air
+model.
 
 The leg before a landing or an RTL ends at rest (neither firmware blends a waypoint into a
 landing), and so does the first leg's start after take-off. The fitted constants were
@@ -153,37 +153,47 @@ PX4_TAKEOFF_EXTRA_S = 3.8
 PX4_TOUCHDOWN_S = 5.4
 ARDUPILOT_TAKEOFF_EXTRA_S = 3.0
 ARDUPILOT_TOUCHDOWN_S = 3.3
-# Wind, fitted on ArduCopter SITL (frame +, ANGLE_MAX 30 degrees) in a turbulent west wind
-# (``python bench/sitl_flights.py --fit-wind``): the fastest airspeed it holds a leg at, and
-# the extra seconds per waypoint per m/s of wind at the flight altitude.
-ARDUPILOT_AIRSPEED_MAX_M_S = 11.0
-ARDUPILOT_WIND_S_PER_WAYPOINT = 0.0
-#: The height a wind forecast is given for (``--wind``), m above ground, and the exponent
-#: of the power law that carries it to the flight altitude: 1/7, the textbook profile over
-#: open land. Forecast wind is weaker below 60 m; a flat profile would overstate it, a
-#: steeper one (ArduPilot SITL's default is a square root) understate it at low altitude.
+# Wind, fitted on ArduCopter SITL (frame +, default ANGLE_MAX) in a turbulent west wind
+# (``python bench/sitl_flights.py --fit-wind``): the fastest airspeed it holds a leg at, close
+# to the airframe's calm-air top speed (10.3 m/s). A cost per waypoint for the wind was fitted
+# too and came out at nothing, so the model has none.
+ARDUPILOT_AIRSPEED_MAX_M_S = 10.25
+#: The height a wind forecast is given for unless said otherwise (``--wind``), m above
+#: ground. Below it the wind weakens as the square root of the height, as in ArduPilot's
+#: simulator (SIM_WIND_T 0, SIM_WIND_T_ALT 60), the one wind the model is checked in; above
+#: it the wind is taken as at that height. Over open flat land the real wind weakens less
+#: towards the ground (a 1/7 power law: 7.5 m/s at 40 m for 8 m/s at 60 m, not 6.5), so
+#: there a wind measured or forecast at the flight altitude is the better input.
 WIND_REFERENCE_M = 60.0
-WIND_PROFILE_EXPONENT = 1.0 / 7.0
 _SLOWEST_M_S = 0.5
+
+
+def _wind_profile(height_m: float) -> float:
+    """The wind at ``height_m`` as a share of the wind at :data:`WIND_REFERENCE_M`."""
+    return math.sqrt(min(max(height_m, 1.0), WIND_REFERENCE_M) / WIND_REFERENCE_M)
 
 
 @dataclass(frozen=True)
 class Wind:
-    """A wind forecast: its speed at :data:`WIND_REFERENCE_M` and the direction it blows
+    """A wind forecast: its speed at ``height_m`` above ground and the direction it blows
     from, in degrees clockwise from north (270: a west wind, blowing towards the east)."""
 
     speed_m_s: float
     from_deg: float
+    height_m: float = WIND_REFERENCE_M
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.speed_m_s) and self.speed_m_s >= 0):
             raise ValueError(f"wind speed {self.speed_m_s} m/s: must be 0 or more")
         if not math.isfinite(self.from_deg):
             raise ValueError(f"wind direction {self.from_deg}: must be a number of degrees")
+        if not (math.isfinite(self.height_m) and self.height_m > 0):
+            raise ValueError(f"wind height {self.height_m} m: must be above the ground")
 
     def speed_at(self, altitude_m: float) -> float:
-        """The wind speed at ``altitude_m`` above ground (power-law profile)."""
-        return self.speed_m_s * (max(altitude_m, 1.0) / WIND_REFERENCE_M) ** WIND_PROFILE_EXPONENT
+        """The wind speed at ``altitude_m`` above ground (:data:`WIND_REFERENCE_M`'s
+        profile through the given speed at its height)."""
+        return self.speed_m_s * _wind_profile(altitude_m) / _wind_profile(self.height_m)
 
     def velocity_at(self, altitude_m: float, frame_deg: float = 0.0) -> tuple[float, float]:
         """The air's velocity at ``altitude_m`` in a local frame whose x axis points
@@ -194,8 +204,9 @@ class Wind:
         return east * c + north * s, -east * s + north * c
 
     def text(self) -> str:
-        """How the wind is written on the command line: SPEED@FROM_DEG."""
-        return f"{self.speed_m_s:g}@{self.from_deg % 360:g}"
+        """How the wind is written on the command line: SPEED@FROM_DEG[@HEIGHT_M]."""
+        height = "" if self.height_m == WIND_REFERENCE_M else f"@{self.height_m:g}"
+        return f"{self.speed_m_s:g}@{self.from_deg % 360:g}{height}"
 
 
 @dataclass(frozen=True)
@@ -470,9 +481,7 @@ class FlightModel:
         else:
             start_blend = self._ardupilot_blend(start_turn, ramp_s, v_max)
             end_blend = self._ardupilot_blend(end_turn, ramp_s, v_max)
-        per_waypoint = ARDUPILOT_WAYPOINT_S + ARDUPILOT_WIND_S_PER_WAYPOINT * math.hypot(
-            *self.wind_m_s)
-        return rest_to_rest - (start_blend + end_blend) / 2.0 + per_waypoint * (
+        return rest_to_rest - (start_blend + end_blend) / 2.0 + ARDUPILOT_WAYPOINT_S * (
             ~np.isnan(start_turn))
 
     def _ardupilot_blend(self, turn_deg: np.ndarray, longest: np.ndarray,

@@ -144,17 +144,28 @@ class PlanSettings:
         return FlightModel(self.firmware, self.speed_m_s)
 
 
-def tracking_allowance(firmware: str) -> float:
-    """The default allowance for the vehicle's excursion from the planned line, in metres.
+def tracking_allowance(firmware: str, wind_m_s: float = 0.0) -> float:
+    """The default allowance for the vehicle's excursion from the planned line, in metres,
+    in a wind of ``wind_m_s`` at the flight altitude.
 
     Measured in SITL at the default 8 m/s (bench/sitl_flights.py): PX4 v1.15 strays up to
     2.5 m from the line (it switches waypoints NAV_ACC_RAD = 2 m before a corner and
     overshoots a little), ArduPilot up to 1.6 m (it blends corners within WPNAV_RADIUS =
     2 m). The allowance is the acceptance radius plus 1 m on PX4, the radius on ArduPilot;
-    ``upload`` refuses a vehicle whose acceptance radius exceeds it.
+    ``upload`` refuses a vehicle whose acceptance radius exceeds it. In wind the excursion
+    grows (gusts push the vehicle off the line, and it is carried out of its corners):
+    :data:`WIND_TRACKING_M_PER_M_S` more per m/s, measured on ArduCopter SITL and applied to
+    both firmwares, since PX4's simulator has no wind to measure it in.
     """
     model = FlightModel(firmware, 1.0)
-    return model.acceptance_radius_m + (1.0 if firmware == "px4" else 0.0)
+    calm = model.acceptance_radius_m + (1.0 if firmware == "px4" else 0.0)
+    return round(calm + WIND_TRACKING_M_PER_M_S * max(wind_m_s, 0.0), 1)
+
+
+#: The tracking allowance's growth with the wind at the flight altitude, m per m/s: the
+#: ArduCopter SITL excursion in a turbulent 6.5 m/s west wind (2.0 m) over the calm one
+#: (1.6-1.7 m), 0.07 m per m/s, rounded up.
+WIND_TRACKING_M_PER_M_S = 0.1
 
 
 @dataclass(frozen=True)
