@@ -302,7 +302,8 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--tracking-allowance-m", type=float, default=None, metavar="M",
                    help="added to both margins while planning, for the vehicle's own "
                         "excursion from the planned line at corners (default: the "
-                        "firmware's measured one, 3 for px4, 2 for ardupilot)")
+                        "firmware's measured one, 3 for px4, 2 for ardupilot, plus 0.1 per m/s "
+                        "of --wind at the flight altitude)")
     g.add_argument("--max-items", type=int, default=DEFAULT_MAX_ITEMS,
                    help=f"mission items the vehicle stores per sortie (default "
                         f"{DEFAULT_MAX_ITEMS}, PX4's default; ArduPilot on 16 KiB ~650)")
