@@ -13,6 +13,7 @@ import time
 from collections.abc import Sequence
 
 from chaosmission.core.errors import ChaosmissionError
+from chaosmission.planning.flight_model import ARDUPILOT_AIRSPEED_MAX_M_S
 from sitl_mock.config import (
     DEFAULT_CAPACITY,
     DEFAULT_URL,
@@ -91,9 +92,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     world.add_argument("--no-fix", action="store_true", help="no GPS fix (and no position)")
     world.add_argument("--wind", type=_wind, default=None, metavar="SPEED@FROM_DEG",
                        help="wind: m/s and the direction it blows from (default calm)")
-    world.add_argument("--max-airspeed", type=float, default=12.0, metavar="M_S",
-                       help="fastest airspeed, which limits ground speed into the wind "
-                       "(default 12)")
+    world.add_argument("--max-airspeed", type=float, default=ARDUPILOT_AIRSPEED_MAX_M_S,
+                       metavar="M_S", help="fastest airspeed, which limits ground speed into "
+                       f"the wind (default {ARDUPILOT_AIRSPEED_MAX_M_S:g}, ArduCopter SITL's)")
     faults = parser.add_argument_group("fault injection")
     faults.add_argument("--drop-in", type=_fraction, default=0.0,
                         help="fraction of received messages to drop")

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from chaosmission.core.errors import ChaosmissionError
+from chaosmission.planning.flight_model import ARDUPILOT_AIRSPEED_MAX_M_S
 
 DEFAULT_URL = "udpout:127.0.0.1:14540"
 
@@ -96,7 +97,8 @@ class VehicleConfig:
     charge at start (None: it reports none), drained while armed so that a full battery
     lasts ``battery_endurance_min``; ``gps_fix`` False gives it no fix (and no position);
     ``wind`` is (m/s, degrees it blows from): the vehicle holds its ground speed where its
-    ``max_airspeed`` allows, and slows down where it does not (upwind, across a strong wind).
+    ``max_airspeed`` allows (by default ArduCopter SITL's, as the flight model has it), and
+    slows down where it does not (upwind, across a strong wind).
     """
 
     url: str = DEFAULT_URL
@@ -122,7 +124,7 @@ class VehicleConfig:
     battery_endurance_min: float = 20.0
     gps_fix: bool = True
     wind: tuple[float, float] | None = None
-    max_airspeed: float = 12.0
+    max_airspeed: float = ARDUPILOT_AIRSPEED_MAX_M_S
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "flavour", Flavour(self.flavour))

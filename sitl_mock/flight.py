@@ -21,7 +21,7 @@ import enum
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -514,8 +514,18 @@ class Flight:
         if limit >= cruise:
             return goal
         base = goal.duration_s if goal.duration_s is not None else distance / cruise
-        goal.duration_s = base + distance / limit - distance / cruise
+        goal.duration_s = base + self._slowed_by_s(distance, cruise, limit)
         return goal
+
+    def _slowed_by_s(self, distance: float, cruise: float, limit: float) -> float:
+        """How much longer a straight leg of ``distance`` takes at ``limit`` than at
+        ``cruise``: on the firmware's clock its ramps too are those of the lower speed (a
+        short leg that never reaches ``limit`` is not slowed at all)."""
+        if self._clock is None:
+            return distance / limit - distance / cruise
+        model, leg = self._clock.model, np.array([(0.0, 0.0), (distance, 0.0)])
+        slow = replace(model, speed_m_s=limit).leg_times(leg).sum()
+        return float(max(slow - replace(model, speed_m_s=cruise).leg_times(leg).sum(), 0.0))
 
     def _switch(self, mode: Mode) -> None:
         if mode is not self.mode:

@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from chaosmission.core.items import MissionItem
+from chaosmission.planning.flight_model import FlightModel
 from sitl_mock import MAV
 from sitl_mock.flight import ground_speed_limit
 from tests.test_sitl_mock import HOME, MISSION, fly, item, vehicle_and_gcs
@@ -43,8 +45,13 @@ def _flown_s(**options: object) -> float:
 def test_wind_slows_the_legs_into_it_only() -> None:
     calm = _flown_s()
     windy = _flown_s(wind=(6.0, 0.0), max_airspeed=12.0)
-    # 500 m north into the wind at 6 m/s instead of 10, 500 m back with it at 10 (held).
-    assert windy - calm == pytest.approx(500.0 / 6.0 - 500.0 / 10.0, abs=1.0)
+    # 500 m north into the wind at 6 m/s instead of 10, on the firmware's clock (its ramps
+    # at 6 m/s too), and 500 m back with it at 10 (held).
+    leg = np.array([(0.0, 0.0), (500.0, 0.0)])
+    slowed = (FlightModel("px4", 6.0).leg_times(leg).sum()
+              - FlightModel("px4", 10.0).leg_times(leg).sum())
+    assert slowed > 500.0 / 6.0 - 500.0 / 10.0 - 5.0
+    assert windy - calm == pytest.approx(slowed, abs=1.0)
 
 
 def test_battery_drains_while_armed_and_is_reported() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -86,3 +87,18 @@ def test_a_malformed_wind_is_refused_in_one_line(given, tmp_path, capsys) -> Non
     err = capsys.readouterr().err.strip().splitlines()
     assert "--wind" in err[-1] and "Traceback" not in "".join(err)
     assert not (tmp_path / "x").exists()
+
+
+def test_the_mock_vehicle_in_the_same_wind_flies_the_windy_estimate(tmp_path, capsys) -> None:
+    """An ArduPilot sortie planned for 8 m/s at 60 m, flown by the mock in the 6.5 m/s that
+    blows at 40 m: flown / estimate near 1, as ArduCopter SITL flies it."""
+    argv = ["fly", "--sim", str(MISSIONS / "paper_case.geojson"), "--seed", "3",
+            "--firmware", "ardupilot", "--wind", "8@270", "--sim-wind", "6.53@270",
+            "--time-factor", "50", "--no-predictability", "--set-params", "--out",
+            str(tmp_path / "p"),
+            "--quiet"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    match = re.search(r"flown/estimate ([\d.]+)\)", out)
+    assert match, out
+    assert 0.90 <= float(match.group(1)) <= 1.05, out
