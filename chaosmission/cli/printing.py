@@ -10,7 +10,7 @@ from shapely.geometry import Polygon
 from tqdm import tqdm
 
 from chaosmission.cli.target import Capacity
-from chaosmission.field.projection import LocalFrame
+from chaosmission.field.projection import LocalFrame, latitude_text, longitude_text
 from chaosmission.vehicle.sortie import Say, Sortie
 
 if TYPE_CHECKING:  # mavsdk is loaded only by the commands that talk to a vehicle
@@ -23,10 +23,8 @@ def field_line(frame: LocalFrame, fence_local: Polygon) -> str:
     (latitude and longitude swapped, a typo in a degree) shows at once."""
     minx, miny, maxx, maxy = fence_local.bounds
     lon, lat = frame.to_geo(np.array([(minx + maxx) / 2]), np.array([(miny + maxy) / 2]))
-    lat_deg, lon_deg = float(lat[0]), float(lon[0])
-    return (f"field centre {abs(lat_deg):.5f} {'N' if lat_deg >= 0 else 'S'}, "
-            f"{abs(lon_deg):.5f} {'E' if lon_deg >= 0 else 'W'}; geofence {maxx - minx:.0f} m "
-            f"east-west by {maxy - miny:.0f} m north-south")
+    return (f"field centre {latitude_text(float(lat[0]))}, {longitude_text(float(lon[0]))}; "
+            f"geofence {maxx - minx:.0f} m east-west by {maxy - miny:.0f} m north-south")
 
 
 def sayer(quiet: bool) -> Say:

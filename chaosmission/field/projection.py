@@ -66,6 +66,17 @@ class LocalFrame:
         return shapely.transform(geom, lambda xy: np.column_stack(self.to_geo(xy[:, 0], xy[:, 1])))
 
 
+def latitude_text(lat: float, decimals: int = 5) -> str:
+    """A latitude as every output writes it, ``47.39347 N``: the hemisphere as a letter, so
+    that a sign lost on the way cannot move the field to the other side of the equator."""
+    return f"{abs(lat):.{decimals}f} {'N' if lat >= 0 else 'S'}"
+
+
+def longitude_text(lon: float, decimals: int = 5) -> str:
+    """A longitude as every output writes it, ``8.54803 E`` (see :func:`latitude_text`)."""
+    return f"{abs(lon):.{decimals}f} {'E' if lon >= 0 else 'W'}"
+
+
 def frame_centred_on(geom_lonlat: BaseGeometry) -> LocalFrame:
     """The local frame centred on the bounding-box centre of a lon/lat geometry."""
     minx, miny, maxx, maxy = geom_lonlat.bounds

@@ -3,7 +3,8 @@
 Left: the field in local metres (equal aspect, so distances and angles look as they are):
 geofence and its margin, no-fly zones with their margins hatched, sub-regions, safety
 zones, each sortie's chaotic run in its own colour, transitions dashed, the safe legs to and
-from home dotted, home, and a scale bar. Right: how often each swath-sized cell is passed
+from home dotted, home, a scale bar, and where on Earth the field is: longitude along the top
+edge and latitude along the right edge, in degrees. Right: how often each swath-sized cell is passed
 over the whole patrol, with the share of what the camera can reach seen in the title, so gaps
 and hot spots show.
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 import io
 import math
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +29,12 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import PathPatch
 from matplotlib.path import Path as MplPath
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import Formatter, MaxNLocator
+from matplotlib.transforms import offset_copy
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from chaosmission.core.atomic import atomic_write_bytes
+from chaosmission.field.projection import LocalFrame, latitude_text, longitude_text
 from chaosmission.mission.outputs import safety_zones  # noqa: E402
 from chaosmission.mission.sorties import Patrol, Sortie  # noqa: E402
 from chaosmission.planning.coverage import TRANSITION
@@ -44,6 +48,11 @@ from chaosmission.planning.pipeline import Plan  # noqa: E402
 
 SORTIE_COLOURS = colormaps["tab10"].colors
 DPI = 110
+#: 1e-6 degree is a tenth of a metre: more decimals would write noise.
+MAX_DEGREE_DECIMALS = 6
+#: The latitude ticks' labels stand upright, so they and their axis label take two text
+#: lines' width beside the field panel, whatever the digits: the legend goes beyond them.
+LEGEND_OFFSET_PT = 42.0
 
 
 def write_preview(plan: Plan, patrol: Patrol, path: str | os.PathLike[str]) -> Path:
@@ -79,13 +88,19 @@ def render_preview(plan: Plan, patrol: Patrol) -> Figure:
         ax.set_xlim(*_padded(plan.local.geofence.bounds[0::2]))
         ax.set_ylim(*_padded(plan.local.geofence.bounds[1::2]))
         add_scale_bar(ax)
-    # The file's name only, and no part of the seed: the picture is what gets shared.
-    figure.suptitle(f"{Path(plan.field.source).name if plan.field else 'field'}: "
-                    f"{len(patrol.sorties)} sortie{'' if len(patrol.sorties) == 1 else 's'}, "
-                    f"{patrol.total_length_m / 1000:.1f} km, "
-                    f"{patrol.total_flight_time_s / 60:.0f} min as {plan.settings.firmware} "
-                    "flies it")
+    add_degree_axes(field_ax, plan.local.frame)
+    figure.suptitle(preview_title(plan, patrol))
     return figure
+
+
+def preview_title(plan: Plan, patrol: Patrol) -> str:
+    """The field's file name (no folders: they may name the operator or the customer) and
+    no part of the seed, since the picture is what gets shared; then the patrol's size."""
+    sorties = len(patrol.sorties)
+    return (f"{Path(plan.field.source).name if plan.field else 'field'}: "
+            f"{sorties} sortie{'' if sorties == 1 else 's'}, "
+            f"{patrol.total_length_m / 1000:.1f} km, "
+            f"{patrol.total_flight_time_s / 60:.0f} min as {plan.settings.firmware} flies it")
 
 
 def draw_coverage_curve(ax, plan: Plan) -> None:
@@ -156,7 +171,10 @@ def draw_patrol(ax, plan: Plan, patrol: Patrol) -> None:
     hx, hy = patrol.home_xy
     ax.plot([hx], [hy], marker="*", ms=14, color="tab:blue", mec="black", ls="none",
             label="home" if patrol.home_source == "field" else "home (path start)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.9)
+    # Right of the axes, clear of the latitude ticks (add_degree_axes).
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, framealpha=0.9,
+              bbox_transform=offset_copy(ax.transAxes, ax.figure, x=LEGEND_OFFSET_PT,
+                                         units="points"))
     ax.set_title("field, sub-regions and sorties")
 
 
@@ -225,6 +243,69 @@ def add_scale_bar(ax) -> None:
     label = f"{length / 1000:g} km" if length >= 1000 else f"{length:g} m"
     ax.add_artist(AnchoredSizeBar(ax.transData, length, label, "lower right", pad=0.5,
                                   frameon=True, size_vertical=(high - low) / 200.0))
+
+
+def add_degree_axes(ax, frame: LocalFrame) -> None:
+    """Longitude ticks along the top edge and latitude ticks along the right edge.
+
+    The local frame's x is east and y north (the planning grid's rotation is not drawn), so
+    each edge's ticks can be exact for that edge: a top tick is the longitude of the point
+    on the top edge below it. Written as ``plan`` and ``show`` write the field's centre."""
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    top = ax.secondary_xaxis("top", functions=edge_degrees(frame, "x", y1, (x0, x1)))
+    top.xaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 5, 10]))
+    top.xaxis.set_major_formatter(DegreeFormatter(longitude_text))
+    top.set_xlabel("longitude along the top edge (WGS84)")
+    right = ax.secondary_yaxis("right", functions=edge_degrees(frame, "y", x1, (y0, y1)))
+    right.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 5, 10]))
+    right.yaxis.set_major_formatter(DegreeFormatter(latitude_text))
+    right.tick_params(labelrotation=90)
+    for label in right.get_yticklabels():
+        label.set_verticalalignment("center")
+    right.set_ylabel("latitude along the right edge (WGS84)")
+
+
+def edge_degrees(frame: LocalFrame, along: str, at: float, limits: tuple[float, float]
+                 ) -> tuple[Callable[[np.ndarray], np.ndarray], Callable[[np.ndarray], np.ndarray]]:
+    """Local metres to degrees along one edge, and back: longitude along ``x`` at ``y = at``,
+    or latitude along ``y`` at ``x = at``. Sampled over three times the axis so that the
+    inverse, which the projection has no closed form for along a line, is a lookup too."""
+    low, high = limits
+    span = high - low
+    metres = np.linspace(low - span, high + span, 601)
+    fixed = np.full_like(metres, at)
+    lon, lat = frame.to_geo(metres, fixed) if along == "x" else frame.to_geo(fixed, metres)
+    degrees = lon if along == "x" else lat
+    return (lambda m: np.interp(m, metres, degrees), lambda d: np.interp(d, degrees, metres))
+
+
+class DegreeFormatter(Formatter):
+    """Degree tick labels with as many decimals as the ticks' step needs (see
+    :func:`degree_decimals`), written by ``text(value, decimals)``."""
+
+    def __init__(self, text: Callable[[float, int], str]) -> None:
+        self._text = text
+        self._decimals = MAX_DEGREE_DECIMALS
+
+    def set_locs(self, locs: Sequence[float]) -> None:
+        """Choose the decimals for this set of ticks (matplotlib calls this before labels)."""
+        super().set_locs(locs)
+        self._decimals = degree_decimals(locs)
+
+    def __call__(self, x: float, pos: int | None = None) -> str:
+        """The label of the tick at ``x`` degrees."""
+        return self._text(float(x), self._decimals)
+
+
+def degree_decimals(ticks: Sequence[float]) -> int:
+    """The fewest decimals that write every tick exactly: ticks sit on round steps, so a
+    small field gets more decimals than a large one and neighbours never read the same."""
+    scaled = np.asarray(ticks, float)
+    for decimals in range(MAX_DEGREE_DECIMALS):
+        if np.allclose(scaled * 10**decimals, np.round(scaled * 10**decimals), rtol=0,
+                       atol=1e-6):
+            return decimals
+    return MAX_DEGREE_DECIMALS
 
 
 def _stack(parts: list[np.ndarray]) -> np.ndarray:
