@@ -27,11 +27,14 @@ from chaosmission.planning.pipeline import PlanSettings
 from tests.conftest import MISSIONS, REPO
 
 FARM = str(MISSIONS / "farm.geojson")
+#: A third of a pass: what these tests check does not need a complete one.
+PARTIAL = ["--until-coverage", "0.3"]
 
 
 def test_plan_ends_with_sorties_time_coverage_gap_and_folder(tmp_path, capsys):
     out = tmp_path / "farm"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5"]) == 0
+    # half a pass: still more than one sortie, so the line's plural is checked
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--until-coverage", "0.5"]) == 0
     last = capsys.readouterr().out.splitlines()[-1]
     report = json.loads((out / "report.json").read_text())
     patrol = report["patrol"]
@@ -45,9 +48,9 @@ def test_plan_ends_with_sorties_time_coverage_gap_and_folder(tmp_path, capsys):
 def test_quiet_plan_prints_the_last_line_only(tmp_path, capsys):
     out = tmp_path / "o"
     seed = str(2 ** 100 + 5)  # not guessable: no warning
-    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60"]) == 0
+    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60", *PARTIAL]) == 0
     full = capsys.readouterr().out.splitlines()
-    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60",
+    assert main(["plan", FARM, "--out", str(out), "--seed", seed, "--n1", "60", *PARTIAL,
                  "--quiet"]) == 0
     captured = capsys.readouterr()
     assert captured.out.splitlines() == full[-1:] and captured.err == ""
@@ -65,7 +68,7 @@ def _command(*args: str) -> list[str]:
 
 def test_a_closed_pipe_ends_show_quietly(tmp_path):
     out = tmp_path / "o"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "40",
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "40", *PARTIAL,
                  "--no-predictability", "--format", "plan"]) == 0
     child = subprocess.Popen(_command("show", str(out), "--json"), cwd=REPO,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -96,7 +99,7 @@ def _on_a_terminal(args: list[str]) -> tuple[int, str]:
 def test_progress_bar_names_the_stages_on_a_terminal_only(tmp_path):
     """On a terminal only: with stderr captured (a pipe), the other tests see none."""
     args = ["plan", str(MISSIONS / "paper_case.geojson"), "--out", str(tmp_path / "o"),
-            "--seed", "5", "--n1", "40", "--format", "plan"]
+            "--seed", "5", "--n1", "40", *PARTIAL, "--format", "plan"]
     code, err = _on_a_terminal(_command(*args))
     assert code == 0
     for stage in ("rasterizing", "decomposing", "planning the path", "splitting into sorties",
@@ -181,11 +184,11 @@ def test_altitudes_above_the_ceiling_are_refused(tmp_path, capsys, options, mess
 def test_a_raised_ceiling_plans_and_the_output_says_altitudes_are_above_take_off(
         tmp_path, capsys):
     out = tmp_path / "o"
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60", *PARTIAL,
                  "--no-predictability", "--altitude-m", "130", "--max-altitude-m", "140"]) == 0
     assert ("altitudes are above the take-off point (home), not above the ground under the "
             "path: flight 130 m, ceiling 140 m") in capsys.readouterr().out.splitlines()
     assert json.loads((out / "report.json").read_text())["mission"]["altitude_m"] == 130
     # 120 m is the default ceiling's edge: allowed
-    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60",
+    assert main(["plan", FARM, "--out", str(out), "--seed", "5", "--n1", "60", *PARTIAL,
                  "--no-predictability", "--altitude-m", "120"]) == 0

@@ -14,7 +14,8 @@ from chaosmission.mission.qgc_plan import read_plan
 from tests.conftest import MISSIONS
 
 FARM = str(MISSIONS / "farm.geojson")
-QUICK = ["--seed", "5", "--n1", "60", "--no-predictability"]
+#: A third of a pass: the camera's items and swath do not need a complete one.
+QUICK = ["--seed", "5", "--n1", "60", "--no-predictability", "--until-coverage", "0.3"]
 
 
 def _plan(tmp_path, *options, name="o"):

@@ -63,7 +63,7 @@ def _farm_kml(tmp_path: Path, simple: bool = False) -> Path:
 
 def test_the_same_field_in_kml_plans_the_same_mission_items(tmp_path, capsys):
     kml = _farm_kml(tmp_path)
-    seed = ["--seed", str(2 ** 100 + 1), "--n1", "60", "--quiet"]
+    seed = ["--seed", str(2 ** 100 + 1), "--n1", "60", "--until-coverage", "0.3", "--quiet"]
     assert main(["plan", str(FARM), "--out", str(tmp_path / "g"), *seed]) == 0
     assert main(["plan", str(kml), "--out", str(tmp_path / "k"), *seed]) == 0
     plans = sorted(p.name for p in (tmp_path / "g").glob("sortie-*"))
@@ -142,7 +142,8 @@ def test_qgroundcontrol_s_kml_export_points_and_path_are_left_out_and_said(tmp_p
               enumerate(ring[:3], start=1)]
     kml = _kml(tmp_path, [line, *points, _placemark("Survey", FENCE)])
     out = tmp_path / "o"
-    assert main(["plan", str(kml), "--out", str(out), "--n1", "40"]) == 0
+    assert main(["plan", str(kml), "--out", str(out), "--n1", "40", "--until-coverage",
+                 "0.3"]) == 0
     text = capsys.readouterr().out.splitlines()
     assert (f"{kml}: left out 3 point(s) not named home (QGroundControl's KML export writes "
             "one per waypoint); name the take-off point home to use it") in text

@@ -18,7 +18,7 @@ def test_plan_and_show_print_the_field_centre_and_size(
 ) -> None:
     out = tmp_path / "farm"
     argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--no-predictability",
-            "--out", str(out)]
+            "--until-coverage", "0.3", "--out", str(out)]
     assert main(argv) == 0
     assert FARM_LINE in capsys.readouterr().out.splitlines()
     assert main(["show", str(out)]) == 0

@@ -183,7 +183,7 @@ def slow(*args, **kwargs):
     time.sleep(60)
 pipeline.pooled_score = slow
 from chaosmission.cli.main import main
-sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3",
+sys.exit(main(["plan", "missions/farm.geojson", "--seed", "3", "--until-coverage", "0.3",
                "--out", {str(tmp_path / "out")!r}]))
 """)
     command = subprocess.Popen([sys.executable, str(driver)], cwd=REPO, text=True,

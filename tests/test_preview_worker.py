@@ -19,7 +19,8 @@ from chaosmission.mission.preview import preview_png
 from chaosmission.mission.preview_worker import PreviewWorker
 from chaosmission.mission.sorties import plan_sorties
 from tests.conftest import PAPER_FIELD
-plan = plan_field(PAPER_FIELD, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0))
+plan = plan_field(PAPER_FIELD, PlanSettings(seed=1, fence_margin_m=0, nofly_margin_m=0,
+                                             until_coverage=0.5))
 patrol = plan_sorties(plan)
 worker = PreviewWorker.start()
 assert worker is not None, "no worker in a fresh single-threaded process"
@@ -98,7 +99,8 @@ def test_a_plan_command_renders_its_preview_in_the_worker(tmp_path):
 import json
 from chaosmission.cli.main import main
 worker.close()
-main(["plan", "missions/farm.geojson", "--seed", "3", "--out", {str(tmp_path / "out")!r}])
+main(["plan", "missions/farm.geojson", "--seed", "3", "--until-coverage", "0.3",
+      "--out", {str(tmp_path / "out")!r}])
 print(sorted(json.load(open({str(tmp_path / "out" / "report.json")!r}))["timings_s"]))
 """)
     assert "'preview_wait'" in out

@@ -11,13 +11,14 @@ import stat
 import pytest
 
 from chaosmission.cli.main import main
-from chaosmission.mission.preview import render_preview
+from chaosmission.mission.preview import preview_title
 from chaosmission.mission.sorties import plan_sorties
 from chaosmission.planning.pipeline import PlanSettings, plan_field
 from tests.conftest import MISSIONS
 
 FARM = str(MISSIONS / "farm.geojson")
-QUICK = ["--n1", "40", "--no-predictability"]
+#: A third of a pass: privacy does not need a complete one.
+QUICK = ["--n1", "40", "--no-predictability", "--until-coverage", "0.3"]
 
 
 @pytest.fixture
@@ -70,7 +71,7 @@ def test_a_patrol_replays_from_its_report_s_seed(tmp_path):
 def test_the_preview_names_the_field_by_file_name_without_the_seed():
     seed = 123456789012345678901234567890
     plan = plan_field(FARM, PlanSettings(seed=seed, n1=40, score_predictability=False))
-    title = render_preview(plan, plan_sorties(plan))._suptitle.get_text()
+    title = preview_title(plan, plan_sorties(plan))  # the figure's own (test_preview)
     assert title.startswith("farm.geojson: ") and str(MISSIONS) not in title
     assert "seed" not in title and "123456" not in title
 

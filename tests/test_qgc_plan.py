@@ -345,7 +345,7 @@ def test_planned_home_is_the_take_off_item_s_position_to_the_digit(tmp_path, fir
     out = tmp_path / "o"
     field = Path(__file__).resolve().parents[1] / "missions" / "farm.geojson"
     assert main(["plan", str(field), "--out", str(out), "--seed", "5", "--n1", "40",
-                 "--firmware", firmware, "--quiet"]) == 0
+                 "--until-coverage", "0.3", "--firmware", firmware, "--quiet"]) == 0
     plan = json.loads((out / "sortie-01.plan").read_text())
     takeoff = next(i for i in plan["mission"]["items"]
                    if i["command"] == MAV.MAV_CMD_NAV_TAKEOFF)
