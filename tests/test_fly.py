@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 from dataclasses import replace
 from pathlib import Path
 
@@ -21,6 +22,26 @@ from tests.conftest import MISSIONS
 pytest.importorskip("sitl_mock")
 FIELD = MISSIONS / "paper_case.geojson"
 TIME_FACTOR = "50"
+
+
+def _planned(tmp_path_factory: pytest.TempPathFactory, field: Path, *options: str) -> Path:
+    """A plan folder of ``field``, planned once for the tests of this module that read it."""
+    folder = tmp_path_factory.mktemp("fly") / "plan"
+    assert main(["plan", str(field), *options, "--out", str(folder)]) == 0
+    return folder
+
+
+@pytest.fixture(scope="module")
+def paper_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The paper case's complete default pass (seed 4)."""
+    return _planned(tmp_path_factory, FIELD, "--seed", "4")
+
+
+@pytest.fixture(scope="module")
+def farm_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The farm in more than one sortie (seed 5, 60 % of a pass)."""
+    return _planned(tmp_path_factory, MISSIONS / "farm.geojson", "--seed", "5",
+                    "--until-coverage", "0.6")
 
 
 def test_demo_flight_stays_in_the_fence_and_covers_about_what_was_planned(
@@ -46,11 +67,9 @@ def test_demo_flight_stays_in_the_fence_and_covers_about_what_was_planned(
 
 
 def test_demo_flies_a_plan_folder_and_reports_what_it_flew(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    paper_folder: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    folder = tmp_path / "plan"
-    assert main(["plan", str(FIELD), "--seed", "4", "--out", str(folder)]) == 0
-    argv = ["fly", "--sim", str(folder), "--time-factor", TIME_FACTOR, "--quiet"]
+    argv = ["fly", "--sim", str(paper_folder), "--time-factor", TIME_FACTOR, "--quiet"]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "read back identical" in out
@@ -67,10 +86,7 @@ def test_fly_refuses_to_run_without_the_simulator(tmp_path: Path) -> None:
     assert caught.value.code == 2
 
 
-def _folder_sortie(tmp_path: Path, field: Path = FIELD, seed: str = "4",
-                   *options: str) -> Sortie:
-    folder = tmp_path / "plan"
-    assert main(["plan", str(field), "--seed", seed, *options, "--out", str(folder)]) == 0
+def _folder_sortie(folder: Path) -> Sortie:
     path = folder / "sortie-01.plan"
     return Sortie(path, 1, 1, read_plan(path))
 
@@ -82,9 +98,9 @@ def _planned_track(sortie: Sortie) -> FlightRecord:
 
 
 def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
-    tmp_path: Path
+    farm_folder: Path
 ) -> None:
-    sortie = _folder_sortie(tmp_path, MISSIONS / "farm.geojson", "5", "--until-coverage", "0.6")
+    sortie = _folder_sortie(farm_folder)
     report = json.loads((sortie.path.parent / "report.json").read_text())
     basis = coverage_basis(sortie)
     # the farm's cells the camera can reach come back exactly
@@ -100,8 +116,10 @@ def test_a_plan_folder_flown_alone_is_measured_on_cells_rebuilt_from_its_fence(
     assert abs(flown - planned) < 0.02, line
 
 
-def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
-    sortie = _folder_sortie(tmp_path)
+def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path, paper_folder: Path
+                                                     ) -> None:
+    # a copy: this test rewrites and removes its report.json
+    sortie = _folder_sortie(Path(shutil.copytree(paper_folder, tmp_path / "plan")))
     track = _planned_track(sortie)
     report = sortie.path.parent / "report.json"
     good = json.loads(report.read_text())
@@ -138,14 +156,11 @@ def test_the_coverage_line_says_why_it_cannot_measure(tmp_path: Path) -> None:
         "field file")
 
 
-def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(tmp_path: Path) -> None:
-    folder = tmp_path / "plan"
-    argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--until-coverage", "0.6",
-            "--out", str(folder)]
-    assert main(argv) == 0
-    path = folder / "sortie-02.plan"
+def test_a_sortie_file_given_on_its_own_is_found_in_its_folders_report(farm_folder: Path
+                                                                      ) -> None:
+    path = farm_folder / "sortie-02.plan"
     sortie = Sortie(path, 1, 1, read_plan(path))  # as `fly DIR/sortie-02.plan` resolves it
-    sorties = json.loads((folder / "report.json").read_text())["sorties"]
+    sorties = json.loads((farm_folder / "report.json").read_text())["sorties"]
     added, after = sorties[1]["coverage_added"], sorties[1]["coverage_after"]
     line = coverage_line(sortie, _planned_track(sortie))
     assert line.startswith(f"coverage flown by sortie 2 of {len(sorties)}: saw "), line

@@ -74,8 +74,9 @@ def test_a_sortie_stopped_by_rtl_and_resumed_covers_what_the_whole_sortie_covers
     tmp_path: Path, capsys: pytest.CaptureFixture[str], flavour: str
 ) -> None:
     folder = tmp_path / "farm"
+    # A third of a pass: resuming needs a sortie, not a complete pass.
     argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--firmware", flavour,
-            "--out", str(folder)]
+            "--until-coverage", "0.3", "--out", str(folder)]
     assert main(argv) == 0
     number = max(sortie_files(folder))  # the last, shortest sortie
     bundle = read_plan(folder / f"sortie-{number:02d}.plan")

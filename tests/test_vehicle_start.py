@@ -32,18 +32,20 @@ POND = "47.39393,8.54720"  # inside the farm's pond, a no-fly zone
 
 @pytest.fixture(scope="module")
 def farm20(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The farm in sorties of a 20-minute battery: sortie 3 is the short last one."""
+    """The farm in sorties of a 20-minute battery, three quarters of a pass: sortie 3 is the
+    last, 15 minutes long, which leaves the battery room for routed legs."""
     out = tmp_path_factory.mktemp("start") / "farm20"
-    assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--out", str(out)]) == 0
+    assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--until-coverage",
+                 "0.75", "--out", str(out)]) == 0
     return out
 
 
 @pytest.fixture(scope="module")
 def farm(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The farm planned into short sorties (4 min each), for quick flights."""
+    """A third of a pass over the farm in short sorties (4 min each), for quick flights."""
     out = tmp_path_factory.mktemp("start") / "farm"
     argv = ["plan", str(MISSIONS / "farm.geojson"), "--seed", "5", "--endurance-min", "4",
-            "--out", str(out)]
+            "--until-coverage", "0.3", "--out", str(out)]
     assert main(argv) == 0
     return out
 
