@@ -94,17 +94,26 @@ def test_bundle_gate_refuses_the_px4_sample_whose_rtl_crosses_an_exclusion():
         check_bundle(read_plan(plan))
 
 
-def test_bundle_gate_passes_a_planned_sortie_and_refuses_a_missing_fence(tmp_path):
-    import dataclasses
-
+@pytest.fixture(scope="module")
+def farm_bundle(tmp_path_factory):
+    """The farm's first sortie as QGroundControl reads it, planned once for the tests that
+    alter it."""
     from chaosmission.cli.main import main
     from chaosmission.mission.qgc_plan import read_plan
-    from chaosmission.planning.safety import check_bundle
     from tests.conftest import MISSIONS
 
+    out = tmp_path_factory.mktemp("bundle") / "o"
     assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
-                 "--out", str(tmp_path / "o"), "--format", "plan"]) == 0
-    bundle = read_plan(tmp_path / "o" / "sortie-01.plan")
+                 "--out", str(out), "--format", "plan"]) == 0
+    return read_plan(out / "sortie-01.plan")
+
+
+def test_bundle_gate_passes_a_planned_sortie_and_refuses_a_missing_fence(farm_bundle):
+    import dataclasses
+
+    from chaosmission.planning.safety import check_bundle
+
+    bundle = farm_bundle
     assert check_bundle(bundle).legs >= 40
     with pytest.raises(SafetyViolation, match="no inclusion geofence"):
         check_bundle(dataclasses.replace(bundle, fence=()))
@@ -121,23 +130,13 @@ def test_points_are_checked_too_not_only_leg_lengths():
         check_path(np.array([[10.0, 10.0], [20.0, 10.0]]), PAPER_FIELD, float("nan"), 0.0)
 
 
-def _farm_bundle(tmp_path):
-    from chaosmission.cli.main import main
-    from chaosmission.mission.qgc_plan import read_plan
-    from tests.conftest import MISSIONS
-
-    assert main(["plan", str(MISSIONS / "farm.geojson"), "--seed", "3", "--n1", "40",
-                 "--out", str(tmp_path / "o"), "--format", "plan"]) == 0
-    return read_plan(tmp_path / "o" / "sortie-01.plan")
-
-
-def test_bundle_gate_refuses_jumps_and_rally_points_outside_the_fence(tmp_path):
+def test_bundle_gate_refuses_jumps_and_rally_points_outside_the_fence(farm_bundle):
     import dataclasses
 
     from chaosmission.core.items import MAV
     from chaosmission.planning.safety import check_bundle
 
-    bundle = _farm_bundle(tmp_path)
+    bundle = farm_bundle
     jump = dataclasses.replace(bundle.mission[3], command=MAV.MAV_CMD_DO_JUMP, x=0, y=0)
     mission = (*bundle.mission[:3], jump, *bundle.mission[4:])
     with pytest.raises(SafetyViolation, match="MAV_CMD_DO_JUMP"):
