@@ -3,10 +3,10 @@
 Left: the field in local metres (equal aspect, so distances and angles look as they are):
 geofence and its margin, no-fly zones with their margins hatched, sub-regions, safety
 zones, each sortie's chaotic run in its own colour, transitions dashed, the safe legs to and
-from home dotted, home, a scale bar, and where on Earth the field is: longitude along the top
-edge and latitude along the right edge, in degrees. Right: how often each swath-sized cell is passed
-over the whole patrol, with the share of what the camera can reach seen in the title, so gaps
-and hot spots show.
+from home dotted, home, a scale bar, and where on Earth the field is: longitude along the
+top edge and latitude along the right edge, in degrees. Right: how often each swath-sized cell
+is passed over the whole patrol, with the share of what the camera can reach seen in the
+title, so gaps and hot spots show.
 
 Everything is drawn with collections (one artist per kind, not one per leg), which keeps a
 10 000-waypoint patrol quick to render; matplotlib runs on the Agg backend, so no display
