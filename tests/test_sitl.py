@@ -29,6 +29,9 @@ from tests.conftest import MISSIONS
 from tests.sitl import needs_ardupilot, needs_px4, simulator
 from tests.test_resume import covered, share
 
+#: The simulators run one at a time, on one worker when the suite runs in parallel: each needs
+#: most of a core at its speed-up, and their instance numbers are chosen by free ports.
+pytestmark = pytest.mark.xdist_group("simulators")
 HOME = (47.3924206, 8.5460132, 488.0)  # missions/farm.geojson's home, 488 m AMSL
 SPEEDUP = 10.0
 FLIGHT_LIMIT_S = 120.0  # wall seconds for a 4-minute sortie at 10x
