@@ -116,7 +116,9 @@ def draw_coverage_curve(ax, plan: Plan) -> None:
     watch = plan.metrics.surveillance
     revisit = ("" if watch.revisit_mean_min is None else
                f"\nrevisit mean {watch.revisit_mean_min:.1f} min, max {watch.revisit_max_min:.1f}")
-    ax.set_title(f"coverage curve: {curve[-1]:.1%}{revisit}")
+    # The sorties' legs to and from home see more (the heat map's figure); the curve is the
+    # chaotic path's own, so the title says so rather than show a second, smaller total.
+    ax.set_title(f"along the chaotic path alone: {curve[-1]:.1%}{revisit}")
 
 
 def _padded(limits: tuple[float, float], share: float = 0.04) -> tuple[float, float]:
