@@ -42,6 +42,7 @@ def test_the_sorties_are_timed_and_sized_in_the_wind(ardupilot_folders) -> None:
     assert calm["mission"]["flight_times_assume"].startswith("calm air")
     wind = windy["mission"]["wind"]
     assert wind["speed_m_s"] == 8.0 and wind["from_deg"] == 270.0 and wind["modelled"]
+    assert wind["height_m"] == 60.0
     assert wind["speed_at_altitude_m_s"] == pytest.approx(Wind(8, 270).speed_at(40.0), abs=1e-3)
     assert windy["mission"]["flight_times_assume"].startswith("a wind of 8 m/s from 270")
     assert windy["patrol"]["flight_time_s"] > 1.1 * calm["patrol"]["flight_time_s"]
@@ -102,3 +103,17 @@ def test_the_mock_vehicle_in_the_same_wind_flies_the_windy_estimate(tmp_path, ca
     match = re.search(r"flown/estimate ([\d.]+)\)", out)
     assert match, out
     assert 0.90 <= float(match.group(1)) <= 1.05, out
+
+
+def test_a_wind_given_at_its_own_height_is_kept_with_it(tmp_path) -> None:
+    """A reading at the flight altitude (6.5 m/s at 40 m) is that wind there, recorded with
+    its height, and read back so by the vehicle commands."""
+    folder = tmp_path / "at40"
+    assert main(["plan", FIELD, *PARTIAL, "--firmware", "ardupilot", "--wind", "6.5@270@40",
+                 "--quiet", "--out", str(folder)]) == 0
+    mission = _report(folder)["mission"]
+    assert mission["wind"]["height_m"] == 40.0
+    assert mission["wind"]["speed_at_altitude_m_s"] == pytest.approx(6.5)
+    assert "6.5 m/s from 270 degrees at 40 m, 6.5 m/s at the 40 m" in mission[
+        "flight_times_assume"]
+    assert load_sortie(folder, 1, lambda _text: None).wind == Wind(6.5, 270.0, 40.0)

@@ -60,7 +60,6 @@ from chaosmission.mission.sorties import (
 )
 from chaosmission.mission.waypoints_file import write_waypoints
 from chaosmission.planning.coverage import CoveragePath
-from chaosmission.planning.flight_model import WIND_REFERENCE_M
 from chaosmission.planning.pipeline import Plan, PlanSettings
 from chaosmission.planning.safety import check_bundle
 
@@ -420,8 +419,7 @@ def wind_report(settings: MissionSettings) -> dict | None:
     wind = settings.wind
     if wind is None:
         return None
-    return {"speed_m_s": wind.speed_m_s, "from_deg": wind.from_deg,
-            "reference_altitude_m": WIND_REFERENCE_M,
+    return {"speed_m_s": wind.speed_m_s, "from_deg": wind.from_deg, "height_m": wind.height_m,
             "speed_at_altitude_m_s": round(wind.speed_at(settings.altitude_m), 3),
             "modelled": flight_model(settings).windy}
 
@@ -436,7 +434,7 @@ def times_assume(settings: MissionSettings) -> str:
                 f"has no wind, so the {wind.text()} forecast leaves {settings.firmware}'s "
                 "times as in calm air; keep a larger reserve")
     return (f"a wind of {wind.speed_m_s:g} m/s from {wind.from_deg % 360:g} degrees at "
-            f"{WIND_REFERENCE_M:g} m, {wind.speed_at(settings.altitude_m):.1f} m/s at the "
+            f"{wind.height_m:g} m, {wind.speed_at(settings.altitude_m):.1f} m/s at the "
             f"{settings.altitude_m:g} m flight altitude")
 
 

@@ -23,7 +23,7 @@ from chaosmission.mission.preflight import (
 )
 from chaosmission.mission.qgc_plan import read_plan
 from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN
-from chaosmission.planning.flight_model import SortieTime, Wind
+from chaosmission.planning.flight_model import WIND_REFERENCE_M, SortieTime, Wind
 from chaosmission.planning.pipeline import Plan
 from chaosmission.planning.safety import check_bundle
 
@@ -127,8 +127,9 @@ def planned_wind(sortie: Sortie) -> Wind | None:
     given = ((plan_report(sortie) or {}).get("mission") or {}).get("wind")
     try:
         return None if given is None else Wind(float(given["speed_m_s"]),
-                                                float(given["from_deg"]))
-    except (KeyError, TypeError, ValueError):
+                                                float(given["from_deg"]),
+                                                float(given.get("height_m", WIND_REFERENCE_M)))
+    except (AttributeError, KeyError, TypeError, ValueError):
         return None
 
 
