@@ -170,6 +170,10 @@ EDGE_CANDIDATES = 1
 ENTRY_INSET_SWATHS = 0.25
 # Columns per tile of the coverage raster's running counts (see CoverageRaster).
 COUNT_TILE = 128
+# Distances computed at once when snapping points to their nearest gap (see nearest).
+NEAREST_BLOCK = 1 << 18
+# A leg end's two coordinates as one key of the raster's kept gains (their 16 bytes).
+LEG_KEY = np.dtype((np.void, 16))
 Point = tuple[float, float]
 
 
@@ -206,6 +210,17 @@ def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
         d = np.maximum(np.hypot(*(points - guess).T), 1e-9)
         guess = (points / d[:, None]).sum(axis=0) / (1.0 / d).sum()
     return guess
+
+
+def nearest(centres: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The index of the centre nearest to each point (the first of equals), a block of
+    points at a time: a sub-region's gaps can number tens of thousands, and one table of
+    every point's distance to each would take hundreds of megabytes."""
+    rows = max(1, NEAREST_BLOCK // len(centres))
+    return np.concatenate([
+        np.argmin(np.hypot(centres[None, :, 0] - block[:, None, 0],
+                           centres[None, :, 1] - block[:, None, 1]), axis=1)
+        for block in np.split(points, range(rows, len(points), rows))])
 
 
 def acceptable(score: np.ndarray, accept_share: float = ACCEPT_SHARE) -> np.ndarray:
@@ -303,18 +318,24 @@ class CoverageRaster:
     observer's guess scores dozens of legs per waypoint. The counts restart every
     ``COUNT_TILE`` columns (with each row's tile totals summed apart), so that flying a
     leg recounts only the tiles it touched, not whole rows of a wide field.
+
+    ``version`` changes whenever a cell does, and the gains of the legs rated since are
+    kept: a completion candidate's leg is rated to decide whether it snaps, then again to
+    score it, and both would rasterize the same capsule.
     """
 
     def __init__(self, grid: Grid, radius: float) -> None:
         self.grid = grid
         self.radius = radius
         self.free_cells = int(grid.free.sum())
+        self.version = 0
         self.reset()
 
     def reset(self) -> None:
         """Every free cell uncovered: the start of a pass."""
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
+        self._changed()
         rows, cols = self.uncovered.shape
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
@@ -324,6 +345,11 @@ class CoverageRaster:
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
         self._recount(np.arange(rows))
+
+    def _changed(self) -> None:
+        """A new ``version``: the gains kept so far no longer hold."""
+        self.version += 1
+        self._known: dict[bytes, dict[bytes, float]] = {}
 
     def _recount(self, rows: np.ndarray) -> None:
         """Recount ``rows`` in every tile (a leg flown recounts only its tiles: fly_legs)."""
@@ -360,8 +386,22 @@ class CoverageRaster:
                    + np.take(within, by_cell + first)))
 
     def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
-        """Uncovered free cells each leg start -> ends[i] would cover."""
-        starts = np.repeat(np.asarray(start, float)[None, :], len(ends), axis=0)
+        """Uncovered free cells each leg start -> ends[i] would cover: those of legs rated
+        since the last change as they were (keyed by the coordinates' bits), the others
+        counted in one batch."""
+        start = np.asarray(start, float)
+        ends = np.ascontiguousarray(ends, float).reshape(-1, 2)
+        known = self._known.setdefault(start.tobytes(), {})
+        keys = ends.view(LEG_KEY).ravel().tolist()
+        fresh = [k for k, key in enumerate(keys) if key not in known]
+        if fresh:
+            known.update(zip((keys[k] for k in fresh),
+                             self._counted(start, ends[fresh]).tolist(), strict=True))
+        return np.array([known[key] for key in keys], dtype=float)
+
+    def _counted(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Uncovered free cells each leg start -> ends[i] covers, counted by rows."""
+        starts = np.repeat(start[None, :], len(ends), axis=0)
         leg, row, first, end = capsule_spans(self.grid, starts, ends, self.radius)
         return np.bincount(leg, weights=self._between(row, first, end), minlength=len(ends))
 
@@ -380,6 +420,8 @@ class CoverageRaster:
         row, col = row[lost], col[lost]  # a cell twice where two legs cover it
         self.uncovered[row, col] = False
         self.covered_cells += len(sorted_unique(row * cols + col))
+        if len(row):
+            self._changed()
         tiles, tile_rows = np.divmod(sorted_unique((col // COUNT_TILE) * rows + row), rows)
         cuts = np.flatnonzero(np.diff(tiles)) + 1
         for tile, touched in zip(np.split(tiles, cuts), np.split(tile_rows, cuts), strict=True):
@@ -452,6 +494,8 @@ class GuidedPolicy:
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._offsets_cache: dict[Rect, tuple[float, float, float, float]] = {}
         self._lapped: set[Rect] = set()
+        self._gaps_of: tuple[CoverageRaster, int] | None = None
+        self._gaps: dict[Rect, np.ndarray] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
@@ -552,24 +596,35 @@ class GuidedPolicy:
     def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
         """``points`` (those whose leg covers no new cell) moved to the uncovered cell
         centres of ``rect`` nearest to them; as they are if it has none."""
+        centres = self._gap_centres(rect)
+        if not len(centres):
+            return points
+        return centres[nearest(centres, points)]
+
+    def _gap_centres(self, rect: Rect) -> np.ndarray:
+        """The uncovered cell centres of ``rect``'s window (those it reaches, with a
+        target), a cell beyond its sides seen from the nearest point inside: where its
+        completion candidates snap to. Kept until the raster changes: a completion entry
+        and the guess that steers it snap into the same few rectangles many times."""
+        if self._gaps_of != (self.raster, self.raster.version):
+            self._gaps_of, self._gaps = (self.raster, self.raster.version), {}
+        if rect in self._gaps:
+            return self._gaps[rect]
         cells = self._cells(rect)
         if self._band:
             cells = cells & self._reach(rect)
         j, i = np.nonzero(cells)
-        if not len(i):
-            return points
         g = self.raster.grid
         i0, _, j0, _ = self._window(rect)
         r = g.resolution_m
         centres = np.column_stack([g.origin_u + (i0 + i + 0.5) * r,
                                    g.origin_v + (j0 + j + 0.5) * r])
-        if self._band:  # a cell beyond the sides is seen from the nearest point inside
+        if self._band:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
-                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
-        return centres[nearest]
+        self._gaps[rect] = centres
+        return centres
 
     def _candidates(self, draw: Draw) -> np.ndarray:
         """The next keyed candidates: ``pooled`` steps of every orbit."""
