@@ -102,7 +102,7 @@ from chaosmission.planning.flight_model import FlightModel
 from chaosmission.planning.grid import Grid
 from chaosmission.planning.reach import REACH_SLACK_M
 from chaosmission.planning.routing import INSET_M, free_legs
-from chaosmission.planning.swath import capsule_cells, capsule_spans
+from chaosmission.planning.swath import capsule_cells, capsule_columns, capsule_rows, row_spans
 
 DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by the later loops of a coverage
@@ -314,7 +314,7 @@ class CoverageRaster:
 
     Beside the mask it keeps running counts of uncovered cells along each grid row, so
     that a candidate leg's new cells are a difference of two counts per row its swath
-    crosses (:func:`~chaosmission.planning.swath.capsule_spans`) instead of a look-up per cell: the
+    crosses (:func:`~chaosmission.planning.swath.row_spans`) instead of a look-up per cell: the
     observer's guess scores dozens of legs per waypoint. The counts restart every
     ``COUNT_TILE`` columns (with each row's tile totals summed apart), so that flying a
     leg recounts only the tiles it touched, not whole rows of a wide field.
@@ -400,9 +400,15 @@ class CoverageRaster:
         return np.array([known[key] for key in keys], dtype=float)
 
     def _counted(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Uncovered free cells each leg start -> ends[i] covers, counted by rows."""
+        """Uncovered free cells each leg start -> ends[i] covers, counted by rows. A row
+        with none in the leg's stretch of columns (``capsule_columns``) adds nothing, so
+        its run is not computed: late in a pass most rows a leg crosses are covered."""
         starts = np.repeat(start[None, :], len(ends), axis=0)
-        leg, row, first, end = capsule_spans(self.grid, starts, ends, self.radius)
+        leg, row = capsule_rows(self.grid, starts, ends, self.radius)
+        first, end = capsule_columns(self.grid, starts, ends, self.radius)
+        some = self._between(row, first[leg], end[leg]) > 0
+        leg, row = leg[some], row[some]
+        first, end = row_spans(self.grid, starts, ends, self.radius, leg, row)
         return np.bincount(leg, weights=self._between(row, first, end), minlength=len(ends))
 
     def fly(self, start: Point, end: Point) -> None:

@@ -38,17 +38,53 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     """:func:`capsule_runs` with every grid row a leg's capsule spans kept, as an empty run
     (end = first) where it holds no cell centre: what a count over runs needs, without the
     cost of leaving the empty ones out."""
-    p, q = np.atleast_2d(p).astype(float), np.atleast_2d(q).astype(float)
+    p, q = _legs(p, q)
+    leg, row = capsule_rows(grid, p, q, radius)
+    return leg, row, *row_spans(grid, p, q, radius, leg, row)
+
+
+def _legs(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Leg ends as (n, 2) float arrays."""
+    return np.atleast_2d(p).astype(float), np.atleast_2d(q).astype(float)
+
+
+def capsule_rows(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(leg, row) for every grid row the capsule of a leg p[k] -> q[k] spans: legs in
+    order, each leg's rows ascending."""
+    p, q = _legs(p, q)
     r = grid.resolution_m
-    rows, cols = grid.shape
+    rows = grid.shape[0]
     lo_v = np.minimum(p[:, 1], q[:, 1]) - radius
     hi_v = np.maximum(p[:, 1], q[:, 1]) + radius
     j0 = np.clip(np.ceil((lo_v - grid.origin_v) / r - 0.5).astype(np.int64), 0, rows)
     j1 = np.clip(np.floor((hi_v - grid.origin_v) / r - 0.5).astype(np.int64) + 1, 0, rows)
-    count = np.maximum(j1 - j0, 0)
-    leg, row = ranges(j0, count)
+    return ranges(j0, np.maximum(j1 - j0, 0))
+
+
+def capsule_columns(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Columns [first, end) per leg that hold every cell of its capsule, with a cell to
+    spare on either side (the bounding box's): a cheap bound to rule rows out with before
+    their runs are computed."""
+    p, q = _legs(p, q)
+    r, cols = grid.resolution_m, grid.shape[1]
+    lo = (np.minimum(p[:, 0], q[:, 0]) - radius - grid.origin_u) / r - 0.5
+    hi = (np.maximum(p[:, 0], q[:, 0]) + radius - grid.origin_u) / r - 0.5
+    first = np.clip(np.floor(lo).astype(np.int64) - 1, 0, cols)
+    return first, np.clip(np.ceil(hi).astype(np.int64) + 2, first, cols)
+
+
+def row_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float, leg: np.ndarray,
+              row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The run of columns [first, end) of leg[k]'s capsule on row[k] (``leg`` ascending,
+    as :func:`capsule_rows` gives it, or any part of that), empty (end = first) where it
+    holds no cell centre: each pair's run is the same whichever others are asked with it."""
+    p, q = _legs(p, q)
+    r = grid.resolution_m
+    cols = grid.shape[1]
     v = grid.origin_v + (row + 0.5) * r
-    u_lo, u_hi = _row_ends(p, q, radius, leg, count, v)
+    u_lo, u_hi = _row_ends(p, q, radius, leg, np.bincount(leg, minlength=len(p)), v)
     x_lo, x_hi = _in_cells(u_lo, grid.origin_u, r), _in_cells(u_hi, grid.origin_u, r)
     # Where a row end lies at a cell centre, or the leg's piece choice is not reliable, the
     # ends come from all three pieces united, as they did before the choice: ties at exactly
@@ -60,7 +96,7 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
     first = np.ceil(np.minimum(np.maximum(x_lo, -1.0), cols)).astype(np.int64)
     end = np.floor(np.minimum(np.maximum(x_hi, -2.0), cols)).astype(np.int64) + 1
     first = np.minimum(np.maximum(first, 0), cols)
-    return leg, row, first, np.minimum(np.maximum(end, first), cols)
+    return first, np.minimum(np.maximum(end, first), cols)
 
 
 def _in_cells(u: np.ndarray, origin: float, resolution: float) -> np.ndarray:
