@@ -27,9 +27,10 @@ from chaosmission.planning.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
 # Legs go through the swath raster in batches of about this many cells: each cell of a
-# batch costs a few dozen bytes in the passes below, so this bounds their memory (about a
-# few tens of megabytes) on any field, at no cost in speed.
-BATCH_CELLS = 500_000
+# batch costs a few dozen bytes in the passes below, so this bounds their memory (about ten
+# megabytes) on any field, at no cost in speed. It adds to swath_passes' five tables of a
+# value per cell (215 MB on a 9 M-cell grid), which the command's peak is made of.
+BATCH_CELLS = 200_000
 
 
 @dataclass(frozen=True)
@@ -348,11 +349,15 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
         last_leg[cell[tail]] = leg[tail]
         pass_tail = run_tails(pass_cell)
         last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
+    del last_leg, last_pass
     seen = free & (gaps > 0)
     first = _first_on_free(first, grid)
     if not seen.any():
         return SwathPasses(first, None, None, 0.0)
-    return SwathPasses(first, float((total[seen] / gaps[seen]).mean()), worst,
+    # Each cell's mean interval in place of its total: on a 9 M-cell grid a quotient of
+    # the two tables' copies would add a table of floats and one of counts to the peak.
+    np.divide(total, gaps, out=total, where=seen)
+    return SwathPasses(first, float(total[seen].mean()), worst,
                        float(seen.sum() / free.sum()))
 
 
