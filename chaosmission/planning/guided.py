@@ -172,6 +172,10 @@ ENTRY_INSET_SWATHS = 0.25
 COUNT_TILE = 128
 # Distances computed at once when snapping points to their nearest gap (see nearest).
 NEAREST_BLOCK = 1 << 18
+# The covered share from which a leg's gain skips the rows with no uncovered cell near it:
+# before, most rows hold one and the test costs more than it saves (legs of up to 170 m on a
+# 3 km square: 1.25 x the time at 41 % covered, the same at 88 %, 0.8 x at 94 %, 0.6 x at 98 %).
+SPARSE_FROM = 0.9
 # A leg end's two coordinates as one key of the raster's kept gains (their 16 bytes).
 LEG_KEY = np.dtype((np.void, 16))
 Point = tuple[float, float]
@@ -400,14 +404,16 @@ class CoverageRaster:
         return np.array([known[key] for key in keys], dtype=float)
 
     def _counted(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Uncovered free cells each leg start -> ends[i] covers, counted by rows. A row
-        with none in the leg's stretch of columns (``capsule_columns``) adds nothing, so
-        its run is not computed: late in a pass most rows a leg crosses are covered."""
+        """Uncovered free cells each leg start -> ends[i] covers, counted by rows. Once
+        ``SPARSE_FROM`` of the cells are covered, a row with none uncovered in the leg's
+        stretch of columns (``capsule_columns``) is left out before its run is computed:
+        it adds nothing, and late in a pass most rows a leg crosses are such rows."""
         starts = np.repeat(start[None, :], len(ends), axis=0)
         leg, row = capsule_rows(self.grid, starts, ends, self.radius)
-        first, end = capsule_columns(self.grid, starts, ends, self.radius)
-        some = self._between(row, first[leg], end[leg]) > 0
-        leg, row = leg[some], row[some]
+        if self.fraction >= SPARSE_FROM:
+            first, end = capsule_columns(self.grid, starts, ends, self.radius)
+            some = self._between(row, first[leg], end[leg]) > 0
+            leg, row = leg[some], row[some]
         first, end = row_spans(self.grid, starts, ends, self.radius, leg, row)
         return np.bincount(leg, weights=self._between(row, first, end), minlength=len(ends))
 
@@ -500,6 +506,7 @@ class GuidedPolicy:
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._offsets_cache: dict[Rect, tuple[float, float, float, float]] = {}
         self._lapped: set[Rect] = set()
+        self._affines: dict[tuple[Rect, float], tuple[float, float, float, float]] = {}
         self._gaps_of: tuple[CoverageRaster, int] | None = None
         self._gaps: dict[Rect, np.ndarray] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
@@ -528,11 +535,8 @@ class GuidedPolicy:
             states = np.pi * (1.0 - np.cos(states / 2.0))
         rects = draw.targets or (draw.rect,)
         block = self._blocks(draw, len(states))
-        points = np.empty((len(states), 2))
-        for k, rect in enumerate(rects):
-            mine = block == k
-            affine = AffineMap.onto(interior(rect, self._place_offsets(rect, draw.margin)))
-            points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
+        a, b, c, d = np.array([self._affine(rect, draw.margin) for rect in rects])[block].T
+        points = np.column_stack([a + c * states[:, 0], b + d * states[:, 1]])
         if draw.snap:
             points = self._snapped(rects, block, start, points)
         if draw.edges and self.edge_candidates and not self._lapped_rect(draw.rect):
@@ -541,6 +545,17 @@ class GuidedPolicy:
             points[on_edge] = self._on_border(draw.rect, raw[on_edge, 0], states[on_edge, 0],
                                               position[on_edge] == 0)
         return points
+
+    def _affine(self, rect: Rect, margin: float) -> tuple[float, float, float, float]:
+        """Eq. 3's map (a, b, c, d) onto ``rect`` shrunk as ``place`` shrinks it, each
+        candidate's point being (a + c x, b + d y) as ``AffineMap.from_domain`` gives it
+        (kept: an entry's draws go to a handful of rectangles, the same ones for many
+        waypoints)."""
+        key = (rect, margin)
+        if key not in self._affines:
+            affine = AffineMap.onto(interior(rect, self._place_offsets(rect, margin)))
+            self._affines[key] = (affine.a, affine.b, affine.c, affine.d)
+        return self._affines[key]
 
     def _place_offsets(self, rect: Rect, margin: float
                        ) -> float | tuple[float, float, float, float]:
@@ -653,11 +668,15 @@ class GuidedPolicy:
 
     def _flyable(self, draw: Draw, start: Point, points: np.ndarray) -> np.ndarray:
         """Which legs from ``start`` an entry may fly: those in the free region."""
-        starts = np.broadcast_to(np.asarray(start, float), points.shape)
-        free = free_legs(self._free_region, starts, points)
-        # A leg inside one rectangle is free: rectangles are convex.
+        # A leg inside one rectangle is free (rectangles are convex): only the others are
+        # tested against the region.
         inside = np.array([t.contains(*start) for t in draw.targets])
-        return free | inside[self._blocks(draw, len(points))]
+        flyable = inside[self._blocks(draw, len(points))]
+        rest = ~flyable
+        if rest.any():
+            starts = np.broadcast_to(np.asarray(start, float), (int(rest.sum()), 2))
+            flyable[rest] = free_legs(self._free_region, starts, points[rest])
+        return flyable
 
     def _rated(self, start: Point, points: np.ndarray, flyable: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
