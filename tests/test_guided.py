@@ -409,6 +409,32 @@ def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
         raster.fly(start, tuple(ends[0]))
 
 
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 1000))
+def test_raster_gains_late_in_a_pass_and_kept_ones_are_the_cell_by_cell_count(seed):
+    """Past SPARSE_FROM covered (rows with no uncovered cell near a leg skipped), and for
+    legs rated before (the gains kept until the raster changes), every leg's new cells
+    are still exactly a cell-by-cell count."""
+    from chaosmission.planning.guided import SPARSE_FROM
+    from chaosmission.planning.swath import capsule_cells
+
+    rng = np.random.default_rng(seed)
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 300, 80), (), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
+    raster = CoverageRaster(grid, 4.0)
+    while raster.fraction < SPARSE_FROM:
+        raster.fly_legs(rng.uniform([0, 0], [300, 80], (20, 2)),
+                        rng.uniform([0, 0], [300, 80], (20, 2)))
+    for _ in range(6):
+        start = tuple(rng.uniform([0, 0], [300, 80]))
+        ends = rng.uniform([0, 0], [300, 80], size=(8, 2))
+        leg, row, col = capsule_cells(grid, np.repeat([start], 8, axis=0), ends, 4.0)
+        want = np.bincount(leg, weights=raster.uncovered[row, col], minlength=8)
+        np.testing.assert_array_equal(raster.gains(start, ends), want)
+        np.testing.assert_array_equal(raster.gains(start, ends[::-1]), want[::-1])
+        raster.fly(start, tuple(ends[0]))
+
+
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.sampled_from([50, 128, 300]), st.integers(1, 40))
 def test_legs_flown_in_a_batch_leave_the_raster_as_flown_one_by_one(seed, width, batch):

@@ -1,5 +1,6 @@
 """Array idioms the pipeline's stages share: runs of equal values, concatenated integer
-ranges, distinct integers. Each gives what the loop it replaces would, without one."""
+ranges, distinct integers, the few smallest values. Each gives what the loop (or the
+sort) it replaces would, without one."""
 
 from __future__ import annotations
 
@@ -34,3 +35,14 @@ def sorted_unique(values: np.ndarray) -> np.ndarray:
     more, both on the few nodes of a search's frontier and on a million cells."""
     ordered = np.sort(values, axis=None)
     return ordered[run_heads(ordered)]
+
+
+def smallest_first(values: np.ndarray, count: int) -> np.ndarray:
+    """``np.argsort(values, kind="stable")[:count]`` (no NaN in ``values``) without sorting
+    them all: a partition finds the count-th smallest, and only the values up to it, ties
+    included, are sorted."""
+    if count >= len(values):
+        return np.argsort(values, kind="stable")
+    bound = np.partition(values, count - 1)[count - 1]
+    few = np.flatnonzero(values <= bound)
+    return few[np.argsort(values[few], kind="stable")[:count]]

@@ -28,6 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
+from chaosmission.core.arrays import smallest_first
 from chaosmission.core.errors import PlanningError
 from chaosmission.planning.chaos import DEFAULT_K, iterate, orbit
 from chaosmission.planning.decomposition import Decomposition, Rect, distances_to, rect_bounds
@@ -377,7 +378,7 @@ def _complete(decomposition: Decomposition, graph: Graph, stops: list[int],
     while len(remaining) and not policy.done():
         away = distances_to(bounds, *builder.last)
         away[remaining == builder.region] = -1.0  # the current sub-region first, if it has gaps
-        nearest = remaining[np.argsort(away, kind="stable")[:COMPLETION_STOPS]].tolist()
+        nearest = remaining[smallest_first(away, COMPLETION_STOPS)].tolist()
         filled = [r for r in nearest if not policy.has_gaps(decomposition.subregions[r].rect)]
         if filled:  # covered by legs flown since: nothing left to aim at there
             keep = ~np.isin(remaining, filled)
