@@ -277,6 +277,11 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
         corridor_share=corridor_share(parts, settings.swath_m)))
     scoring = run_forked(score, "chaosmission-score", "predictability score") if (
         score is not None and parallel) else None
+    if scoring is not None:
+        # The child scores from its own copy: the observer's record and the planner it
+        # watched (its coverage raster's tables) go before the metrics, whose per-cell
+        # tables make the command's peak (``score`` is not called here any more).
+        record = policy = None
     try:
         xy = np.column_stack(grid.to_local(path.uv[:, 0], path.uv[:, 1]))
         original_local = None if original is None else project_field(
