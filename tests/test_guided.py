@@ -344,6 +344,20 @@ def test_the_observer_snaps_from_the_point_it_guesses_from(monkeypatch):
     assert seen and set(seen) == {(20.0, 30.0)}
 
 
+def test_gap_centres_are_kept_while_no_change_touches_their_window():
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
+    policy.begin((10.0, 10.0))
+    left, right = Rect(0, 0, 50, 100), Rect(50, 0, 100, 100)
+    kept = policy._gap_centres(right)
+    policy._fly((10.0, 90.0))  # a leg in the left half only
+    assert policy._gap_centres(right) is kept
+    assert len(policy._gap_centres(left)) == policy._cells(left).sum()
+    policy._fly((90.0, 90.0))  # across both halves
+    assert len(policy._gap_centres(right)) == policy._cells(right).sum() < len(kept)
+    assert policy.has_gaps(right) and policy.has_gaps(left)
+
+
 def test_a_completion_candidate_snaps_only_if_its_leg_covers_nothing():
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)

@@ -176,6 +176,9 @@ NEAREST_BLOCK = 1 << 18
 # before, most rows hold one and the test costs more than it saves (legs of up to 170 m on a
 # 3 km square: 1.25 x the time at 41 % covered, the same at 88 %, 0.8 x at 94 %, 0.6 x at 98 %).
 SPARSE_FROM = 0.9
+# Changes of the coverage raster looked through to tell whether a window's derived data
+# still holds (CoverageRaster.changed_within); past them it is derived again.
+KEPT_VERSIONS = 64
 # A leg end's two coordinates as one key of the raster's kept gains (their 16 bytes).
 LEG_KEY = np.dtype((np.void, 16))
 Point = tuple[float, float]
@@ -325,7 +328,9 @@ class CoverageRaster:
 
     ``version`` changes whenever a cell does, and the gains of the legs rated since are
     kept: a completion candidate's leg is rated to decide whether it snaps, then again to
-    score it, and both would rasterize the same capsule.
+    score it, and both would rasterize the same capsule. The cells each change touched are
+    noted as a box (``changed_within``), so that what is derived from a window of the mask
+    is kept for as long as no change touched that window.
     """
 
     def __init__(self, grid: Grid, radius: float) -> None:
@@ -333,14 +338,15 @@ class CoverageRaster:
         self.radius = radius
         self.free_cells = int(grid.free.sum())
         self.version = 0
+        self._boxes: list[tuple[int, int, int, int]] = [(0, 0, 0, 0)]
         self.reset()
 
     def reset(self) -> None:
         """Every free cell uncovered: the start of a pass."""
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
-        self._changed()
         rows, cols = self.uncovered.shape
+        self._changed((0, rows, 0, cols))
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
         # (0 at every tile start); _tiles[r, t]: tile t's count; _before[r, t]: the counts
@@ -350,10 +356,23 @@ class CoverageRaster:
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
         self._recount(np.arange(rows))
 
-    def _changed(self) -> None:
-        """A new ``version``: the gains kept so far no longer hold."""
+    def _changed(self, box: tuple[int, int, int, int]) -> None:
+        """A new ``version``, its cells in rows [j0, j1) and columns [i0, i1) (``box``):
+        the gains kept so far no longer hold."""
         self.version += 1
+        self._boxes.append(box)
         self._known: dict[bytes, dict[bytes, float]] = {}
+
+    def changed_within(self, since: int, window: tuple[int, int, int, int]) -> bool:
+        """Whether a cell of ``window`` (columns [i0, i1) and rows [j0, j1), as
+        ``GuidedPolicy._window`` gives it) may have changed after version ``since``: a
+        change's box meets it, or more than ``KEPT_VERSIONS`` changes came since (looking
+        through them would cost more than what is kept saves)."""
+        if self.version - since > KEPT_VERSIONS:
+            return True
+        i0, i1, j0, j1 = window
+        return any(b_j0 < j1 and j0 < b_j1 and b_i0 < i1 and i0 < b_i1
+                   for b_j0, b_j1, b_i0, b_i1 in self._boxes[since + 1:])
 
     def _recount(self, rows: np.ndarray) -> None:
         """Recount ``rows`` in every tile (a leg flown recounts only its tiles: fly_legs)."""
@@ -433,7 +452,8 @@ class CoverageRaster:
         self.uncovered[row, col] = False
         self.covered_cells += len(sorted_unique(row * cols + col))
         if len(row):
-            self._changed()
+            self._changed((int(row.min()), int(row.max()) + 1, int(col.min()),
+                           int(col.max()) + 1))
         tiles, tile_rows = np.divmod(sorted_unique((col // COUNT_TILE) * rows + row), rows)
         cuts = np.flatnonzero(np.diff(tiles)) + 1
         for tile, touched in zip(np.split(tiles, cuts), np.split(tile_rows, cuts), strict=True):
@@ -507,8 +527,8 @@ class GuidedPolicy:
         self._offsets_cache: dict[Rect, tuple[float, float, float, float]] = {}
         self._lapped: set[Rect] = set()
         self._affines: dict[tuple[Rect, float], tuple[float, float, float, float]] = {}
-        self._gaps_of: tuple[CoverageRaster, int] | None = None
-        self._gaps: dict[Rect, np.ndarray] = {}
+        self._gaps_of: CoverageRaster | None = None
+        self._gaps: dict[Rect, tuple[int, np.ndarray]] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
@@ -625,12 +645,17 @@ class GuidedPolicy:
     def _gap_centres(self, rect: Rect) -> np.ndarray:
         """The uncovered cell centres of ``rect``'s window (those it reaches, with a
         target), a cell beyond its sides seen from the nearest point inside: where its
-        completion candidates snap to. Kept until the raster changes: a completion entry
-        and the guess that steers it snap into the same few rectangles many times."""
-        if self._gaps_of != (self.raster, self.raster.version):
-            self._gaps_of, self._gaps = (self.raster, self.raster.version), {}
+        completion candidates snap to. Kept until a change of the raster touches the
+        window: a completion entry and the guess that steers it snap into the same few
+        rectangles, waypoint after waypoint, and a leg changes the cells of one or two."""
+        raster = self.raster
+        if self._gaps_of is not raster:
+            self._gaps_of, self._gaps = raster, {}
         if rect in self._gaps:
-            return self._gaps[rect]
+            since, centres = self._gaps[rect]
+            if not raster.changed_within(since, self._window(rect)):
+                self._gaps[rect] = (raster.version, centres)
+                return centres
         cells = self._cells(rect)
         if self._band:
             cells = cells & self._reach(rect)
@@ -644,7 +669,7 @@ class GuidedPolicy:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        self._gaps[rect] = centres
+        self._gaps[rect] = (raster.version, centres)
         return centres
 
     def _candidates(self, draw: Draw) -> np.ndarray:
@@ -978,7 +1003,6 @@ class GuidedPolicy:
         return np.unique(labels[labels >= 0]).tolist()
 
     def has_gaps(self, rect: Rect) -> bool:
-        """Whether ``rect`` still holds uncovered free cells."""
-        if self._band:
-            return bool((self._cells(rect) & self._reach(rect)).any())
-        return bool(self._cells(rect).any())
+        """Whether ``rect`` still holds uncovered free cells (with a target, cells it
+        reaches): whether it has gap centres to snap to, which are kept."""
+        return len(self._gap_centres(rect)) > 0
