@@ -44,8 +44,9 @@ def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
 
 
 def _legs(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Leg ends as (n, 2) float arrays."""
-    return np.atleast_2d(p).astype(float), np.atleast_2d(q).astype(float)
+    """Leg ends as (n, 2) float arrays (no copy of those that are)."""
+    return (np.atleast_2d(p).astype(float, copy=False),
+            np.atleast_2d(q).astype(float, copy=False))
 
 
 def capsule_rows(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
