@@ -344,6 +344,20 @@ def test_the_observer_snaps_from_the_point_it_guesses_from(monkeypatch):
     assert seen and set(seen) == {(20.0, 30.0)}
 
 
+def test_gap_centres_are_kept_while_no_change_touches_their_window():
+    grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
+    policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
+    policy.begin((10.0, 10.0))
+    left, right = Rect(0, 0, 50, 100), Rect(50, 0, 100, 100)
+    kept = policy._gap_centres(right)
+    policy._fly((10.0, 90.0))  # a leg in the left half only
+    assert policy._gap_centres(right) is kept
+    assert len(policy._gap_centres(left)) == policy._cells(left).sum()
+    policy._fly((90.0, 90.0))  # across both halves
+    assert len(policy._gap_centres(right)) == policy._cells(right).sum() < len(kept)
+    assert policy.has_gaps(right) and policy.has_gaps(left)
+
+
 def test_a_completion_candidate_snaps_only_if_its_leg_covers_nothing():
     grid = rasterize(SQUARE, 1.0, 0.0, 0.0, 0.0)
     policy = GuidedPolicy(grid, 5.0, key_from_seed(10), 4)
@@ -406,6 +420,32 @@ def test_raster_counts_new_cells_exactly_as_a_cell_by_cell_count(width, seed):
         leg, row, col = capsule_cells(grid, np.repeat([start], 5, axis=0), ends, 4.0)
         want = np.bincount(leg, weights=raster.uncovered[row, col], minlength=5)
         np.testing.assert_array_equal(raster.gains(start, ends), want)
+        raster.fly(start, tuple(ends[0]))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 1000))
+def test_raster_gains_late_in_a_pass_and_kept_ones_are_the_cell_by_cell_count(seed):
+    """Past SPARSE_FROM covered (rows with no uncovered cell near a leg skipped), and for
+    legs rated before (the gains kept until the raster changes), every leg's new cells
+    are still exactly a cell-by-cell count."""
+    from chaosmission.planning.guided import SPARSE_FROM
+    from chaosmission.planning.swath import capsule_cells
+
+    rng = np.random.default_rng(seed)
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 300, 80), (), None)
+    grid = rasterize(field, 1.0, 0.0, 0.0, 0.0)
+    raster = CoverageRaster(grid, 4.0)
+    while raster.fraction < SPARSE_FROM:
+        raster.fly_legs(rng.uniform([0, 0], [300, 80], (20, 2)),
+                        rng.uniform([0, 0], [300, 80], (20, 2)))
+    for _ in range(6):
+        start = tuple(rng.uniform([0, 0], [300, 80]))
+        ends = rng.uniform([0, 0], [300, 80], size=(8, 2))
+        leg, row, col = capsule_cells(grid, np.repeat([start], 8, axis=0), ends, 4.0)
+        want = np.bincount(leg, weights=raster.uncovered[row, col], minlength=8)
+        np.testing.assert_array_equal(raster.gains(start, ends), want)
+        np.testing.assert_array_equal(raster.gains(start, ends[::-1]), want[::-1])
         raster.fly(start, tuple(ends[0]))
 
 

@@ -17,7 +17,7 @@ from chaosmission.mission.build import END_ACTIONS, FIRMWARES, MissionSettings
 from chaosmission.mission.exports import DEFAULT_MAX_FENCE_ITEMS, FORMATS, Exporter, FieldFit
 from chaosmission.mission.sorties import DEFAULT_ENDURANCE_MIN, DEFAULT_MAX_ITEMS, SortieLimits
 from chaosmission.planning.coverage import ORDERS
-from chaosmission.planning.flight_model import FlightModel
+from chaosmission.planning.flight_model import WIND_REFERENCE_M, FlightModel, Wind
 from chaosmission.planning.guided import ACCEPT_SHARE, DEFAULT_CANDIDATES, LAP_MIN_SWATHS
 from chaosmission.planning.metrics import DEFAULT_SWATH_M
 from chaosmission.planning.pipeline import (
@@ -190,7 +190,9 @@ def settings_from(args: argparse.Namespace) -> PlanSettings:
     firmware = getattr(args, "firmware", None) or PlanSettings.firmware
     allowance = getattr(args, "tracking_allowance_m", None)
     if allowance is None:
-        allowance = tracking_allowance(firmware)
+        wind = wind_from(args)
+        allowance = tracking_allowance(firmware, 0.0 if wind is None else wind.speed_at(
+            _option(args, "altitude_m", _DEFAULTS.altitude_m)))
     elif not (math.isfinite(allowance) and allowance >= 0):
         raise UsageError("--tracking-allowance-m must be a finite distance >= 0")
     speed = getattr(args, "speed_m_s", None) or PlanSettings.speed_m_s
@@ -285,6 +287,11 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
                         "raise it only where you are allowed to fly higher")
     g.add_argument("--speed-m-s", type=float, default=_DEFAULTS.speed_m_s,
                    help=f"cruise ground speed (default {_DEFAULTS.speed_m_s:g})")
+    g.add_argument("--wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG[@M]",
+                   help=f"forecast wind: m/s, the direction it blows from (270: from the "
+                        f"west) and the height it is for (default {WIND_REFERENCE_M:g} m); "
+                        "ardupilot sorties are timed and sized in it (PX4's times stay "
+                        "calm-air) and the tracking allowance grows with it; default: calm air")
     g.add_argument("--end", choices=END_ACTIONS, default=_DEFAULTS.end,
                    help="how each sortie ends: land at home (default), rtl (only where the "
                         "straight line home is safe; else the safe leg and land), or loiter "
@@ -295,7 +302,8 @@ def add_mission_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--tracking-allowance-m", type=float, default=None, metavar="M",
                    help="added to both margins while planning, for the vehicle's own "
                         "excursion from the planned line at corners (default: the "
-                        "firmware's measured one, 3 for px4, 2 for ardupilot)")
+                        "firmware's measured one, 3 for px4, 2 for ardupilot, plus 0.1 per m/s "
+                        "of --wind at the flight altitude)")
     g.add_argument("--max-items", type=int, default=DEFAULT_MAX_ITEMS,
                    help=f"mission items the vehicle stores per sortie (default "
                         f"{DEFAULT_MAX_ITEMS}, PX4's default; ArduPilot on 16 KiB ~650)")
@@ -365,6 +373,7 @@ def mission_settings_from(args: argparse.Namespace) -> MissionSettings:
         video=bool(getattr(args, "video", False)),
         gimbal_pitch_deg=_gimbal_pitch(args),
         heading=getattr(args, "heading", None),
+        wind=wind_from(args),
     )
     check_ceiling(settings, _option(args, "max_altitude_m", DEFAULT_MAX_ALTITUDE_M))
     return settings
@@ -499,7 +508,7 @@ def add_sim_options(parser: argparse.ArgumentParser) -> None:
                    help="the mock's battery charge in percent (default 100); -1: none reported")
     g.add_argument("--sim-no-fix", action="store_true",
                    help="the mock vehicle has no GPS fix")
-    g.add_argument("--sim-wind", type=wind_value, default=None, metavar="SPEED@FROM_DEG",
+    g.add_argument("--sim-wind", type=_wind_at_vehicle, default=None, metavar="SPEED@FROM_DEG",
                    help="wind at the mock vehicle: m/s and the direction it blows from")
 
 
@@ -513,16 +522,36 @@ def _latlon(text: str) -> tuple[float, float]:
     return lat, lon
 
 
-def wind_value(text: str) -> tuple[float, float]:
-    """``SPEED@FROM_DEG``: wind speed in m/s and the direction it blows from, in degrees."""
+def wind_value(text: str) -> tuple[float, ...]:
+    """``SPEED@FROM_DEG[@HEIGHT_M]``: wind speed in m/s, the direction it blows from in
+    degrees and, optionally, the height above ground it was measured or forecast at."""
     try:
-        speed, direction = (float(part) for part in text.split("@"))
+        parts = tuple(float(part) for part in text.split("@"))
     except ValueError:
+        parts = ()
+    if len(parts) not in (2, 3):
         raise argparse.ArgumentTypeError(
-            f"expected SPEED@FROM_DEG (m/s @ degrees it blows from), got {text!r}") from None
-    if not (math.isfinite(speed) and speed >= 0 and math.isfinite(direction)):
-        raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0 and both finite")
-    return speed, direction % 360.0
+            f"expected SPEED@FROM_DEG[@HEIGHT_M] (m/s @ degrees it blows from @ metres above "
+            f"ground, default {WIND_REFERENCE_M:g}), got {text!r}")
+    speed, direction, *height = parts
+    if not (all(map(math.isfinite, parts)) and speed >= 0 and all(h > 0 for h in height)):
+        raise argparse.ArgumentTypeError(f"{text!r}: the speed must be >= 0, the height above "
+                                         "0, and all of them finite")
+    return (speed, direction % 360.0, *height)
+
+
+def _wind_at_vehicle(text: str) -> tuple[float, float]:
+    """``SPEED@FROM_DEG``: the wind where the mock vehicle flies (no height: it is there)."""
+    value = wind_value(text)
+    if len(value) != 2:
+        raise argparse.ArgumentTypeError(f"expected SPEED@FROM_DEG, got {text!r}")
+    return value[0], value[1]
+
+
+def wind_from(args: argparse.Namespace) -> Wind | None:
+    """The --wind forecast, if one was given."""
+    given = getattr(args, "wind", None)
+    return None if given is None else Wind(*given)
 
 
 def readiness_from(args: argparse.Namespace):

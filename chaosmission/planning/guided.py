@@ -102,7 +102,7 @@ from chaosmission.planning.flight_model import FlightModel
 from chaosmission.planning.grid import Grid
 from chaosmission.planning.reach import REACH_SLACK_M
 from chaosmission.planning.routing import INSET_M, free_legs
-from chaosmission.planning.swath import capsule_cells, capsule_spans
+from chaosmission.planning.swath import capsule_cells, capsule_columns, capsule_rows, row_spans
 
 DEFAULT_CANDIDATES = 4
 # A sub-region counts as done (left, and not visited again by the later loops of a coverage
@@ -170,6 +170,17 @@ EDGE_CANDIDATES = 1
 ENTRY_INSET_SWATHS = 0.25
 # Columns per tile of the coverage raster's running counts (see CoverageRaster).
 COUNT_TILE = 128
+# Distances computed at once when snapping points to their nearest gap (see nearest).
+NEAREST_BLOCK = 1 << 18
+# The covered share from which a leg's gain skips the rows with no uncovered cell near it:
+# before, most rows hold one and the test costs more than it saves (legs of up to 170 m on a
+# 3 km square: 1.25 x the time at 41 % covered, the same at 88 %, 0.8 x at 94 %, 0.6 x at 98 %).
+SPARSE_FROM = 0.9
+# Changes of the coverage raster looked through to tell whether a window's derived data
+# still holds (CoverageRaster.changed_within); past them it is derived again.
+KEPT_VERSIONS = 64
+# A leg end's two coordinates as one key of the raster's kept gains (their 16 bytes).
+LEG_KEY = np.dtype((np.void, 16))
 Point = tuple[float, float]
 
 
@@ -206,6 +217,17 @@ def geometric_median(points: np.ndarray, iterations: int = 30) -> np.ndarray:
         d = np.maximum(np.hypot(*(points - guess).T), 1e-9)
         guess = (points / d[:, None]).sum(axis=0) / (1.0 / d).sum()
     return guess
+
+
+def nearest(centres: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """The index of the centre nearest to each point (the first of equals), a block of
+    points at a time: a sub-region's gaps can number tens of thousands, and one table of
+    every point's distance to each would take hundreds of megabytes."""
+    rows = max(1, NEAREST_BLOCK // len(centres))
+    return np.concatenate([
+        np.argmin(np.hypot(centres[None, :, 0] - block[:, None, 0],
+                           centres[None, :, 1] - block[:, None, 1]), axis=1)
+        for block in np.split(points, range(rows, len(points), rows))])
 
 
 def acceptable(score: np.ndarray, accept_share: float = ACCEPT_SHARE) -> np.ndarray:
@@ -299,16 +321,24 @@ class CoverageRaster:
 
     Beside the mask it keeps running counts of uncovered cells along each grid row, so
     that a candidate leg's new cells are a difference of two counts per row its swath
-    crosses (:func:`~chaosmission.planning.swath.capsule_spans`) instead of a look-up per cell: the
+    crosses (:func:`~chaosmission.planning.swath.row_spans`) instead of a look-up per cell: the
     observer's guess scores dozens of legs per waypoint. The counts restart every
     ``COUNT_TILE`` columns (with each row's tile totals summed apart), so that flying a
     leg recounts only the tiles it touched, not whole rows of a wide field.
+
+    ``version`` changes whenever a cell does, and the gains of the legs rated since are
+    kept: a completion candidate's leg is rated to decide whether it snaps, then again to
+    score it, and both would rasterize the same capsule. The cells each change touched are
+    noted as a box (``changed_within``), so that what is derived from a window of the mask
+    is kept for as long as no change touched that window.
     """
 
     def __init__(self, grid: Grid, radius: float) -> None:
         self.grid = grid
         self.radius = radius
         self.free_cells = int(grid.free.sum())
+        self.version = 0
+        self._boxes: list[tuple[int, int, int, int]] = [(0, 0, 0, 0)]
         self.reset()
 
     def reset(self) -> None:
@@ -316,6 +346,7 @@ class CoverageRaster:
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
         rows, cols = self.uncovered.shape
+        self._changed((0, rows, 0, cols))
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
         # (0 at every tile start); _tiles[r, t]: tile t's count; _before[r, t]: the counts
@@ -324,6 +355,24 @@ class CoverageRaster:
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
         self._recount(np.arange(rows))
+
+    def _changed(self, box: tuple[int, int, int, int]) -> None:
+        """A new ``version``, its cells in rows [j0, j1) and columns [i0, i1) (``box``):
+        the gains kept so far no longer hold."""
+        self.version += 1
+        self._boxes.append(box)
+        self._known: dict[bytes, dict[bytes, float]] = {}
+
+    def changed_within(self, since: int, window: tuple[int, int, int, int]) -> bool:
+        """Whether a cell of ``window`` (columns [i0, i1) and rows [j0, j1), as
+        ``GuidedPolicy._window`` gives it) may have changed after version ``since``: a
+        change's box meets it, or more than ``KEPT_VERSIONS`` changes came since (looking
+        through them would cost more than what is kept saves)."""
+        if self.version - since > KEPT_VERSIONS:
+            return True
+        i0, i1, j0, j1 = window
+        return any(b_j0 < j1 and j0 < b_j1 and b_i0 < i1 and i0 < b_i1
+                   for b_j0, b_j1, b_i0, b_i1 in self._boxes[since + 1:])
 
     def _recount(self, rows: np.ndarray) -> None:
         """Recount ``rows`` in every tile (a leg flown recounts only its tiles: fly_legs)."""
@@ -360,9 +409,31 @@ class CoverageRaster:
                    + np.take(within, by_cell + first)))
 
     def gains(self, start: Point, ends: np.ndarray) -> np.ndarray:
-        """Uncovered free cells each leg start -> ends[i] would cover."""
-        starts = np.repeat(np.asarray(start, float)[None, :], len(ends), axis=0)
-        leg, row, first, end = capsule_spans(self.grid, starts, ends, self.radius)
+        """Uncovered free cells each leg start -> ends[i] would cover: those of legs rated
+        since the last change as they were (keyed by the coordinates' bits), the others
+        counted in one batch."""
+        start = np.asarray(start, float)
+        ends = np.ascontiguousarray(ends, float).reshape(-1, 2)
+        known = self._known.setdefault(start.tobytes(), {})
+        keys = ends.view(LEG_KEY).ravel().tolist()
+        fresh = [k for k, key in enumerate(keys) if key not in known]
+        if fresh:
+            known.update(zip((keys[k] for k in fresh),
+                             self._counted(start, ends[fresh]).tolist(), strict=True))
+        return np.array([known[key] for key in keys], dtype=float)
+
+    def _counted(self, start: np.ndarray, ends: np.ndarray) -> np.ndarray:
+        """Uncovered free cells each leg start -> ends[i] covers, counted by rows. Once
+        ``SPARSE_FROM`` of the cells are covered, a row with none uncovered in the leg's
+        stretch of columns (``capsule_columns``) is left out before its run is computed:
+        it adds nothing, and late in a pass most rows a leg crosses are such rows."""
+        starts = np.repeat(start[None, :], len(ends), axis=0)
+        leg, row = capsule_rows(self.grid, starts, ends, self.radius)
+        if self.fraction >= SPARSE_FROM:
+            first, end = capsule_columns(self.grid, starts, ends, self.radius)
+            some = self._between(row, first[leg], end[leg]) > 0
+            leg, row = leg[some], row[some]
+        first, end = row_spans(self.grid, starts, ends, self.radius, leg, row)
         return np.bincount(leg, weights=self._between(row, first, end), minlength=len(ends))
 
     def fly(self, start: Point, end: Point) -> None:
@@ -380,6 +451,9 @@ class CoverageRaster:
         row, col = row[lost], col[lost]  # a cell twice where two legs cover it
         self.uncovered[row, col] = False
         self.covered_cells += len(sorted_unique(row * cols + col))
+        if len(row):
+            self._changed((int(row.min()), int(row.max()) + 1, int(col.min()),
+                           int(col.max()) + 1))
         tiles, tile_rows = np.divmod(sorted_unique((col // COUNT_TILE) * rows + row), rows)
         cuts = np.flatnonzero(np.diff(tiles)) + 1
         for tile, touched in zip(np.split(tiles, cuts), np.split(tile_rows, cuts), strict=True):
@@ -452,6 +526,9 @@ class GuidedPolicy:
         self._reach_cache: dict[Rect, np.ndarray] = {}
         self._offsets_cache: dict[Rect, tuple[float, float, float, float]] = {}
         self._lapped: set[Rect] = set()
+        self._affines: dict[tuple[Rect, float], tuple[float, float, float, float]] = {}
+        self._gaps_of: CoverageRaster | None = None
+        self._gaps: dict[Rect, tuple[int, np.ndarray]] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
@@ -478,11 +555,8 @@ class GuidedPolicy:
             states = np.pi * (1.0 - np.cos(states / 2.0))
         rects = draw.targets or (draw.rect,)
         block = self._blocks(draw, len(states))
-        points = np.empty((len(states), 2))
-        for k, rect in enumerate(rects):
-            mine = block == k
-            affine = AffineMap.onto(interior(rect, self._place_offsets(rect, draw.margin)))
-            points[mine] = np.column_stack(affine.from_domain(states[mine, 0], states[mine, 1]))
+        a, b, c, d = np.array([self._affine(rect, draw.margin) for rect in rects])[block].T
+        points = np.column_stack([a + c * states[:, 0], b + d * states[:, 1]])
         if draw.snap:
             points = self._snapped(rects, block, start, points)
         if draw.edges and self.edge_candidates and not self._lapped_rect(draw.rect):
@@ -491,6 +565,17 @@ class GuidedPolicy:
             points[on_edge] = self._on_border(draw.rect, raw[on_edge, 0], states[on_edge, 0],
                                               position[on_edge] == 0)
         return points
+
+    def _affine(self, rect: Rect, margin: float) -> tuple[float, float, float, float]:
+        """Eq. 3's map (a, b, c, d) onto ``rect`` shrunk as ``place`` shrinks it, each
+        candidate's point being (a + c x, b + d y) as ``AffineMap.from_domain`` gives it
+        (kept: an entry's draws go to a handful of rectangles, the same ones for many
+        waypoints)."""
+        key = (rect, margin)
+        if key not in self._affines:
+            affine = AffineMap.onto(interior(rect, self._place_offsets(rect, margin)))
+            self._affines[key] = (affine.a, affine.b, affine.c, affine.d)
+        return self._affines[key]
 
     def _place_offsets(self, rect: Rect, margin: float
                        ) -> float | tuple[float, float, float, float]:
@@ -552,24 +637,40 @@ class GuidedPolicy:
     def _snap(self, rect: Rect, points: np.ndarray) -> np.ndarray:
         """``points`` (those whose leg covers no new cell) moved to the uncovered cell
         centres of ``rect`` nearest to them; as they are if it has none."""
+        centres = self._gap_centres(rect)
+        if not len(centres):
+            return points
+        return centres[nearest(centres, points)]
+
+    def _gap_centres(self, rect: Rect) -> np.ndarray:
+        """The uncovered cell centres of ``rect``'s window (those it reaches, with a
+        target), a cell beyond its sides seen from the nearest point inside: where its
+        completion candidates snap to. Kept until a change of the raster touches the
+        window: a completion entry and the guess that steers it snap into the same few
+        rectangles, waypoint after waypoint, and a leg changes the cells of one or two."""
+        raster = self.raster
+        if self._gaps_of is not raster:
+            self._gaps_of, self._gaps = raster, {}
+        if rect in self._gaps:
+            since, centres = self._gaps[rect]
+            if not raster.changed_within(since, self._window(rect)):
+                self._gaps[rect] = (raster.version, centres)
+                return centres
         cells = self._cells(rect)
         if self._band:
             cells = cells & self._reach(rect)
         j, i = np.nonzero(cells)
-        if not len(i):
-            return points
         g = self.raster.grid
         i0, _, j0, _ = self._window(rect)
         r = g.resolution_m
         centres = np.column_stack([g.origin_u + (i0 + i + 0.5) * r,
                                    g.origin_v + (j0 + j + 0.5) * r])
-        if self._band:  # a cell beyond the sides is seen from the nearest point inside
+        if self._band:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        nearest = np.argmin(np.hypot(centres[None, :, 0] - points[:, None, 0],
-                                     centres[None, :, 1] - points[:, None, 1]), axis=1)
-        return centres[nearest]
+        self._gaps[rect] = (raster.version, centres)
+        return centres
 
     def _candidates(self, draw: Draw) -> np.ndarray:
         """The next keyed candidates: ``pooled`` steps of every orbit."""
@@ -592,11 +693,15 @@ class GuidedPolicy:
 
     def _flyable(self, draw: Draw, start: Point, points: np.ndarray) -> np.ndarray:
         """Which legs from ``start`` an entry may fly: those in the free region."""
-        starts = np.broadcast_to(np.asarray(start, float), points.shape)
-        free = free_legs(self._free_region, starts, points)
-        # A leg inside one rectangle is free: rectangles are convex.
+        # A leg inside one rectangle is free (rectangles are convex): only the others are
+        # tested against the region.
         inside = np.array([t.contains(*start) for t in draw.targets])
-        return free | inside[self._blocks(draw, len(points))]
+        flyable = inside[self._blocks(draw, len(points))]
+        rest = ~flyable
+        if rest.any():
+            starts = np.broadcast_to(np.asarray(start, float), (int(rest.sum()), 2))
+            flyable[rest] = free_legs(self._free_region, starts, points[rest])
+        return flyable
 
     def _rated(self, start: Point, points: np.ndarray, flyable: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
@@ -898,7 +1003,6 @@ class GuidedPolicy:
         return np.unique(labels[labels >= 0]).tolist()
 
     def has_gaps(self, rect: Rect) -> bool:
-        """Whether ``rect`` still holds uncovered free cells."""
-        if self._band:
-            return bool((self._cells(rect) & self._reach(rect)).any())
-        return bool(self._cells(rect).any())
+        """Whether ``rect`` still holds uncovered free cells (with a target, cells it
+        reaches): whether it has gap centres to snap to, which are kept."""
+        return len(self._gap_centres(rect)) > 0
