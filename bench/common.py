@@ -24,7 +24,13 @@ from chaosmission.planning.metrics import (
     legs_reaching,
     path_length,
 )
-from chaosmission.planning.pipeline import Plan, PlanSettings, plan_field
+from chaosmission.planning.pipeline import (
+    PASS_COVERAGE,
+    STEALTH,
+    Plan,
+    PlanSettings,
+    plan_field,
+)
 from chaosmission.planning.routing import route
 
 REPO = Path(__file__).resolve().parents[1]
@@ -179,6 +185,51 @@ def lawnmower_path(plan: Plan) -> np.ndarray:
 def koopman(level: float) -> float:
     """Random straight lines (Koopman): coverage 1 - exp(-L w / A), so L / (A / w)."""
     return -math.log(1.0 - level)
+
+
+# The command's default guided plan (one complete pass, until PASS_COVERAGE of R) and
+# --complete (one loop, then the completion phase until every cell of R is seen).
+VARIANTS = {"default": {"until_coverage": PASS_COVERAGE},
+            "complete": {"until_coverage": None, "complete": True}}
+
+
+def variant(text: str) -> tuple[str, dict]:
+    """A named variant of the command's plan, for bench/reach.py and bench/predictability.py:
+    ``default``, ``complete``, or ``NAME:key=value,key=value`` with PlanSettings fields
+    (numbers, true/false, none, or text; stealth=low|high too).
+
+    The command's own rule fills in ``until_coverage``: one loop without ``complete`` is the
+    default complete pass (PASS_COVERAGE of R), so that ``greedy:accept_share=1`` differs
+    from ``default`` in its acceptance share alone, not also in where it stops.
+    """
+    if ":" not in text:
+        return text, dict(VARIANTS[text])
+    name, spec = text.split(":", 1)
+    options: dict = {}
+    for item in filter(None, spec.split(",")):
+        key, value = item.split("=", 1)
+        low = value.lower()
+        if key == "stealth":
+            options.update(STEALTH[value])
+            continue
+        options[key] = (True if low == "true" else False if low == "false" else None
+                        if low == "none" else _number(value))
+    if "until_coverage" not in options:
+        one_pass = (not options.get("complete") and options.get("loops", 1) == 1
+                    and options.get("method", "guided") == "guided")
+        options["until_coverage"] = PASS_COVERAGE if one_pass else None
+    return name, options
+
+
+def _number(text: str) -> int | float | str:
+    """``text`` as an int, else a float, else itself."""
+    try:
+        return int(text)
+    except ValueError:
+        try:
+            return float(text)
+        except ValueError:
+            return text
 
 
 def plan(case: Case, **kwargs) -> Plan:

@@ -25,10 +25,14 @@ transitions. The trade-off: more candidates or laps cover faster but are easier 
     python bench/predictability.py            # the square's trade-off curve, 12 seeds
     python bench/predictability.py --quick    # 3 seeds
     python bench/predictability.py --fields   # the issue's fields: square, paper_case,
-                                              # farm, large (3 seeds, sampled), random-0..2
+                                              # farm, lshape, large (3 seeds, sampled),
+                                              # random-0..2
     python bench/predictability.py --fields --stealth   # and --stealth low and high there
+    python bench/predictability.py --fields --quick --case farm \
+        --variant default --variant greedy:accept_share=1   # bench/reach.py's variants
 
-Writes bench/out/predictability.csv (bench/out/predictability_fields.csv with --fields).
+Writes bench/out/predictability.csv (bench/out/predictability_fields.csv with --fields,
+bench/out/predictability_variants.csv with --variant).
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ from common import (  # noqa: E402
     plan,
     random_case,
     square_case,
+    variant,
     write_csv,
 )
 
@@ -60,7 +65,12 @@ from chaosmission.planning.guided import (  # noqa: E402
     DEFAULT_CANDIDATES,
     key_from_seed,
 )
-from chaosmission.planning.pipeline import STEALTH  # noqa: E402
+from chaosmission.planning.pipeline import (  # noqa: E402
+    DEFAULT_N1,
+    MAX_LOOPS,
+    PASS_COVERAGE,
+    STEALTH,
+)
 from chaosmission.planning.predictability import (  # noqa: E402
     CORRIDOR_NOTE_SHARE,
     NOISE_M,
@@ -76,6 +86,10 @@ from chaosmission.planning.predictability import (  # noqa: E402
 # as many waypoints per seed (chaosmission.planning.predictability.Record).
 LARGE_SEEDS = 3
 LARGE_SAMPLE = 300
+# The PlanSettings fields a variant (bench/common.py variant) may set that observe() hands
+# to the guided policy; the others it takes itself, or cannot observe.
+GUIDED_OPTIONS = {"k", "perimeter", "accept_share", "lap_min_swaths", "edge_candidates",
+                  "corridor_laps"}
 
 
 class ObservedPaper(PaperPolicy):
@@ -102,10 +116,18 @@ class ObservedPaper(PaperPolicy):
 
 
 def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES,
-            stealth: str = "default", **options) -> tuple[Record, np.ndarray, list[float]]:
+            stealth: str = "default", until_coverage: float | None = PASS_COVERAGE,
+            complete: bool | None = None, loops: int = 1, n1: int = DEFAULT_N1,
+            choose_by: str = "seconds", **options) -> tuple[Record, np.ndarray, list[float]]:
     """(the observer's record, the modelled seconds of the leg reaching each of its
     waypoints, lengths to 90/95/99 %) for one method and seed; ``stealth`` one of the
-    CLI's levels, ``options`` further GuidedPolicy settings."""
+    CLI's levels; ``until_coverage``, ``complete``, ``loops``, ``n1`` and ``choose_by`` as
+    in PlanSettings (the default: one complete pass, as the command plans it), so that a
+    bench/reach.py variant is observed as it is planned there; ``options`` further
+    GuidedPolicy settings (the other PlanSettings fields a variant may set)."""
+    unknown = set(options) - GUIDED_OPTIONS
+    if unknown:
+        raise ValueError(f"the observer cannot vary {', '.join(sorted(unknown))}")
     options = {**STEALTH[stealth], **options}
     base = plan(case, seed=seed, method="paper", n1=10)
     grid, parts = base.grid, base.decomposition
@@ -128,24 +150,17 @@ def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES,
         roomy = [r.id for r in parts.subregions
                  if min(r.rect.width, r.rect.height) >= case.swath_m]
         policy = ObservedGuided(record, grid, case.swath_m, key_from_seed(seed + 2**64),
-                                candidates, until_coverage=0.995,
-                                flight_model=base.settings.flight_model,
+                                candidates, until_coverage=until_coverage,
+                                flight_model=base.settings.flight_model
+                                if choose_by == "seconds" else None,
                                 target=base.reach.grid, **options)
-        path = cover(parts, start, 420, 100_000, "cw", rng, policy, complete=True,
-                     targets=roomy or None)
+        path = cover(parts, start, n1, loops if until_coverage is None else MAX_LOOPS, "cw",
+                     rng, policy, complete=until_coverage is not None if complete is None
+                     else complete, targets=roomy or None)
     seconds = base.settings.flight_model.leg_times(path.uv)
     if len(seconds) != len(record.observer):
         raise AssertionError(f"{len(record.observer)} guesses for {len(seconds)} waypoints")
     return record, seconds, lengths_to_levels(base, path.uv)
-
-
-FIELD_RUNS = [("paper", {}), ("uniform", {}), ("guided", {"candidates": DEFAULT_CANDIDATES})]
-STEALTH_RUNS = [("guided", {"candidates": DEFAULT_CANDIDATES, "stealth": level})
-                for level in STEALTH if level != "default"]
-RUNS = [("paper", {}), ("uniform", {})] + [
-    ("guided", {"candidates": DEFAULT_CANDIDATES, "stealth": level}) for level in STEALTH] + [
-    ("guided", {"candidates": m}) for m in (1, 2, 3, 6, 8)] + [
-    ("guided", {"candidates": DEFAULT_CANDIDATES, "accept_share": a}) for a in (0.6, 0.7, 1.0)]
 
 
 def label(method: str, options: dict) -> str:
@@ -158,7 +173,25 @@ def label(method: str, options: dict) -> str:
     return f"guided {options['candidates']}, {rule}{stealth}"
 
 
-def measure(case, seeds: int, runs) -> list[dict]:
+# A run: its name in the table, the method and observe()'s options.
+Run = tuple[str, str, dict]
+
+
+def run(method: str, **options) -> Run:
+    """A run named by :func:`label`."""
+    return label(method, options), method, options
+
+
+FIELD_RUNS = [run("paper"), run("uniform"), run("guided", candidates=DEFAULT_CANDIDATES)]
+STEALTH_RUNS = [run("guided", candidates=DEFAULT_CANDIDATES, stealth=level)
+                for level in STEALTH if level != "default"]
+RUNS = [run("paper"), run("uniform")] + [
+    run("guided", candidates=DEFAULT_CANDIDATES, stealth=level) for level in STEALTH] + [
+    run("guided", candidates=m) for m in (1, 2, 3, 6, 8)] + [
+    run("guided", candidates=DEFAULT_CANDIDATES, accept_share=a) for a in (0.6, 0.7, 1.0)]
+
+
+def measure(case, seeds: int, runs: list[Run]) -> list[dict]:
     """Print and return one table row per run on ``case``."""
     rows = []
     corridors = corridor_share(plan(case, seed=0, method="paper", n1=10).decomposition,
@@ -169,7 +202,7 @@ def measure(case, seeds: int, runs) -> list[dict]:
           "(phase: ratio/share of waypoints)")
     print(f"  {'method':18} {'all':>5} {'timed':>5} {'coverage':>9} {'transition':>10} "
           f"{'lap':>9} {'completion':>10} {'L90':>5} {'L95':>5} {'L99':>5}")
-    for method, options in runs:
+    for name, method, options in runs:
         start = time.perf_counter()
         records, seconds, lengths = [], [], []
         for seed in range(seeds):
@@ -181,7 +214,6 @@ def measure(case, seeds: int, runs) -> list[dict]:
         score = pooled_score(records, seconds)
         r = {"all": score.all, "timed": score.timed, **score.phases,
              **{f"{p}_share": share for p, share in score.shares.items()}}
-        name = label(method, options)
         rows.append({"case": case.name, "method": name, "seeds": seeds,
                      "corridor_share": corridors, "all": r["all"],
                      "timed": r["timed"], **{k: r[k] for name_ in PHASES
@@ -205,7 +237,7 @@ def limits(corridors: float, rows: list[dict]) -> list[str]:
         notes.append(f"{corridors:.0%} of the free area is corridors under {CORRIDOR_SWATHS:g} "
                      "swaths wide, swept end to end with nothing to hide in")
     for row in rows:
-        if row["method"].startswith("guided") and row["lap_share"] > 0:
+        if row["method"] not in ("paper", "uniform") and row["lap_share"] > 0:
             notes.append(f"{row['method']}: laps are {row['lap_share']:.0%} of the waypoints "
                          f"and score {row['lap']:.2f} (their corners are known once a lap "
                          "starts); --stealth high flies none (its row, with --stealth, shows "
@@ -216,7 +248,7 @@ def limits(corridors: float, rows: list[dict]) -> list[str]:
 def field_cases(quick: bool) -> list:
     """The issue's fields: the example missions with the default margins, three random
     fields and the square."""
-    names = ("paper_case", "farm") if quick else ("paper_case", "farm", "large")
+    names = ("paper_case", "farm") if quick else ("paper_case", "farm", "lshape", "large")
     missions = [c for c in mission_cases() if c.name in names]
     return [square_case(), *missions, *(random_case(k) for k in range(1 if quick else 3))]
 
@@ -226,28 +258,42 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true",
                         help="3 seeds instead of 12 (with --fields: fewer fields)")
     parser.add_argument("--fields", action="store_true",
-                        help="the square, missions/paper_case, farm and large and three random "
-                             "fields (the baselines and the default) instead of the square's "
-                             "trade-off curve")
+                        help="the square, missions/paper_case, farm, lshape and large and three "
+                             "random fields (the baselines and the default) instead of the "
+                             "square's trade-off curve")
     parser.add_argument("--stealth", action="store_true",
                         help="with --fields: also --stealth low and high on every field (what "
                              "each preset costs in coverage per metre there)")
+    parser.add_argument("--case", action="append",
+                        help="with --fields: only this field (square, paper_case, farm, lshape, "
+                             "large, random-0..2; with --quick too)")
+    parser.add_argument("--variant", action="append", type=variant,
+                        help="observe these guided plans instead of the baselines and presets: "
+                             "default, complete, or NAME:key=value,... (PlanSettings fields, "
+                             "as bench/reach.py takes them)")
     parser.add_argument("--seeds", type=int, default=None,
                         help=f"seeds per field (missions/large too; else it runs {LARGE_SEEDS})")
     parser.add_argument("--csv", default=None, help="where to write the table")
     args = parser.parse_args()
-    name = "predictability_fields.csv" if args.fields else "predictability.csv"
+    name = ("predictability_variants.csv" if args.variant else
+            "predictability_fields.csv" if args.fields else "predictability.csv")
     csv_path = args.csv or str(REPO / "bench" / "out" / name)
     seeds = args.seeds or (3 if args.quick else 12)
-    if args.fields:
-        runs = FIELD_RUNS + (STEALTH_RUNS if args.stealth else [])
-        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" and not args.seeds else seeds,
-                 runs) for c in field_cases(args.quick)]
+    if args.variant:
+        runs: list[Run] = [(label_, "guided", options) for label_, options in args.variant]
     else:
-        jobs = [(square_case(), seeds, RUNS)]
+        runs = FIELD_RUNS + (STEALTH_RUNS if args.stealth else []) if args.fields else RUNS
+    if args.fields:
+        fields = field_cases(args.quick and not args.case)
+        if args.case:
+            fields = [c for c in fields if c.name in args.case]
+        jobs = [(c, min(seeds, LARGE_SEEDS) if c.name == "large" and not args.seeds else seeds,
+                 runs) for c in fields]
+    else:
+        jobs = [(square_case(), seeds, runs)]
     rows = []
-    for case, n, runs in jobs:
-        rows += measure(case, n, runs)
+    for case, n, case_runs in jobs:
+        rows += measure(case, n, case_runs)
     write_csv(csv_path, rows)
 
 

@@ -28,6 +28,8 @@ endurance).
     python bench/reach.py --case large         # one field (missions/large takes minutes)
     python bench/reach.py --seeds 3 --complete # medians over seeds; also --complete
     python bench/reach.py --firmware px4       # one firmware
+    python bench/reach.py --variant greedy:accept_share=1   # a PlanSettings variant (a
+                                               # complete pass unless it says otherwise)
 
 Writes bench/out/reach.csv.
 """
@@ -45,7 +47,14 @@ import numpy as np
 import shapely
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import REPO, Case, mission_cases, random_case, write_csv  # noqa: E402
+from common import (  # noqa: E402
+    REPO,
+    Case,
+    mission_cases,
+    random_case,
+    variant,
+    write_csv,
+)
 
 from chaosmission.mission.build import MissionSettings  # noqa: E402
 from chaosmission.mission.sorties import SortieLimits, plan_sorties  # noqa: E402
@@ -53,8 +62,6 @@ from chaosmission.planning.flight_model import FlightModel  # noqa: E402
 from chaosmission.planning.grid import rasterize, reachable  # noqa: E402
 from chaosmission.planning.metrics import first_cover_leg  # noqa: E402
 from chaosmission.planning.pipeline import (  # noqa: E402
-    PASS_COVERAGE,
-    STEALTH,
     Plan,
     PlanSettings,
     plan_field,
@@ -272,39 +279,6 @@ def random_fields(seed: int) -> Case:
     x, y = grid.to_local(u[grid.free], v[grid.free])
     k = int(np.argmin(np.hypot(x - 20.0, y - 20.0)))
     return replace(case, field=replace(local, home=(float(x[k]), float(y[k]))))
-
-
-# The command's default guided plan (one complete pass, until PASS_COVERAGE of R) and
-# --complete.
-VARIANTS = {"default": {"until_coverage": PASS_COVERAGE}, "complete": {"complete": True}}
-
-
-def variant(text: str) -> tuple[str, dict]:
-    """A named variant: ``default``, ``complete``, or ``NAME:key=value,key=value`` with
-    PlanSettings fields (numbers, true/false, none, or text; stealth=low|high too)."""
-    if ":" not in text:
-        return text, VARIANTS[text]
-    name, spec = text.split(":", 1)
-    options: dict = {}
-    for item in filter(None, spec.split(",")):
-        key, value = item.split("=", 1)
-        low = value.lower()
-        if key == "stealth":
-            options.update(STEALTH[value])
-            continue
-        options[key] = (True if low == "true" else False if low == "false" else None
-                        if low == "none" else _number(value))
-    return name, options
-
-
-def _number(text: str):
-    try:
-        return int(text)
-    except ValueError:
-        try:
-            return float(text)
-        except ValueError:
-            return text
 
 
 def measure_case(case: Case, firmware: str, seeds: list[int], variants: list[tuple[str, dict]]
