@@ -67,7 +67,6 @@ from chaosmission.planning.guided import (  # noqa: E402
 )
 from chaosmission.planning.pipeline import (  # noqa: E402
     DEFAULT_N1,
-    MAX_LOOPS,
     PASS_COVERAGE,
     STEALTH,
 )
@@ -154,9 +153,9 @@ def observe(case, method: str, seed: int, candidates: int = DEFAULT_CANDIDATES,
                                 flight_model=base.settings.flight_model
                                 if choose_by == "seconds" else None,
                                 target=base.reach.grid, **options)
-        path = cover(parts, start, n1, loops if until_coverage is None else MAX_LOOPS, "cw",
-                     rng, policy, complete=until_coverage is not None if complete is None
-                     else complete, targets=roomy or None)
+        path = cover(parts, start, n1, loops, "cw", rng, policy,
+                     complete=until_coverage is not None if complete is None else complete,
+                     targets=roomy or None)
     seconds = base.settings.flight_model.leg_times(path.uv)
     if len(seconds) != len(record.observer):
         raise AssertionError(f"{len(record.observer)} guesses for {len(seconds)} waypoints")

@@ -144,9 +144,17 @@ def test_only_a_patrol_without_a_coverage_goal_starts_afresh(until, kept):
 
 
 def test_with_a_coverage_goal_later_loops_only_finish_the_pass():
-    p = plan_field(SQUARE, PlanSettings(seed=3, until_coverage=0.97, **OPEN))
+    p = plan_field(SQUARE, PlanSettings(seed=3, until_coverage=0.97, loops=3, **OPEN))
     assert (p.path.kind == PERIMETER).sum() == 5
     assert p.path.loop.max() >= 1
+
+
+def test_the_default_pass_is_one_loop_then_the_completion_to_its_goal():
+    """One loop of the guided iterations (N1), then the completion phase (loop -1) until
+    the goal: the completion heads for what is left."""
+    p = plan_field(SQUARE, PlanSettings(seed=3, until_coverage=0.97, **OPEN))
+    assert set(p.path.loop.tolist()) <= {0, -1} and (p.path.loop == -1).any()
+    assert p.metrics.coverage_fraction >= 0.97
 
 
 def test_every_pass_laps_every_target_of_a_field_of_several_subregions():

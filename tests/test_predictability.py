@@ -96,7 +96,9 @@ def test_report_and_show_carry_the_score(tmp_path, capsys):
     assert main(["plan", str(field), "--out", str(out), "--seed", "4"]) == 0
     block = json.loads((out / "report.json").read_text())["predictability"]
     assert block["all"] > 0.0 and block["timed"] > 0.0
-    assert block["phases"]["coverage"]["waypoint_share"] > 0.3
+    # The default pass: one loop of guided coverage, then the completion to its goal.
+    assert block["phases"]["coverage"]["waypoint_share"] > 0.2
+    assert block["phases"]["completion"]["waypoint_share"] > 0.2
     capsys.readouterr()
     assert main(["show", str(out)]) == 0
     assert "unpredictability: " in capsys.readouterr().out

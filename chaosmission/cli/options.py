@@ -118,9 +118,10 @@ def add_plan_options(parser: argparse.ArgumentParser) -> None:
                         f"coverage per metre for room to steer (bench/predictability.py "
                         f"prints the trade-off)")
     g.add_argument("--until-coverage", type=float, default=None, metavar="F",
-                   help="guided: fly until this share (0-1] of what the camera can reach is "
-                        "seen, then go home; replaces --loops (default with one loop: "
-                        f"{PASS_COVERAGE:g}, one complete pass)")
+                   help="guided: after the guided loops (--loops), a completion phase flies "
+                        "to what is left until this share (0-1] of what the camera can reach "
+                        f"is seen, then home (default with one loop: {PASS_COVERAGE:g}, one "
+                        "complete pass)")
     g.add_argument("--complete", action="store_true",
                    help="guided: finish with a completion phase that sees every cell the "
                         "camera can reach (in the last pass, with --loops)")

@@ -27,10 +27,10 @@ from chaosmission.planning.swath import capsule_cells
 
 DEFAULT_SWATH_M = 10.0
 # Legs go through the swath raster in batches of about this many cells: each cell of a
-# batch costs a few dozen bytes in the passes below, so this bounds their memory (about ten
+# batch costs a few dozen bytes in the passes below, so this bounds their memory (about five
 # megabytes) on any field, at no cost in speed. It adds to swath_passes' five tables of a
 # value per cell (215 MB on a 9 M-cell grid), which the command's peak is made of.
-BATCH_CELLS = 200_000
+BATCH_CELLS = 100_000
 
 
 @dataclass(frozen=True)

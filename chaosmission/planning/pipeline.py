@@ -57,13 +57,13 @@ DEFAULT_FENCE_MARGIN_M = 5.0
 DEFAULT_NOFLY_MARGIN_M = 10.0
 DEFAULT_RESOLUTION_M = 1.0
 DEFAULT_N1 = 420
-# The command's default guided plan is one complete pass: it flies until this share of what
-# the camera can reach (R, chaosmission.planning.reach) is seen, then goes home (the sorties leave
-# out the leg between two of them, so the tracks see a little less than the path).
+# The command's default guided plan is one complete pass: one loop of the guided iterations
+# (N1), then the completion phase until this share of what the camera can reach (R,
+# chaosmission.planning.reach) is seen, then home (the sorties leave out the leg between two
+# of them, so the tracks see a little less than the path). The completion heads for what is
+# left, so it reaches 90 and 99 % of R in less flight time than further guided loops
+# (bench/reach.py, docs/benchmarks.md).
 PASS_COVERAGE = 0.995
-# With --until-coverage the loops run until the goal, or until every sub-region is
-# finished; the completion phase then fills what is left.
-MAX_LOOPS = 100_000
 # The guided settings each --stealth level stands for, along the trade-off between coverage
 # per metre and unpredictability that bench/predictability.py measures (docs/benchmarks.md):
 # - low: a lap of every sub-region with room for one and of every long corridor: the edge
@@ -279,7 +279,7 @@ def plan_field(source: str | Field | LocalField, settings: PlanSettings | None =
     policy = _policy(settings, grid, seed, record, seen.grid)
     until = settings.until_coverage
     path = _timed(timings, "cover", lambda: cover(
-        parts, start, settings.n1, settings.loops if until is None else MAX_LOOPS,
+        parts, start, settings.n1, settings.loops,
         settings.order, rng, policy,
         complete=until is not None if settings.complete is None else settings.complete,
         targets=_targets(settings, parts)), on_stage)
