@@ -90,20 +90,13 @@ async def fly(url: str, bundle: MissionBundle, limit_s: float) -> FlightRecord:
 
 
 def sim_wind(wind: fm.Wind | None, turbulence: float) -> dict[str, float]:
-    """ArduPilot SITL's parameters for ``wind`` (its speed at 60 m, SIM_WIND_T_ALT's default)."""
+    """ArduPilot SITL's parameters for ``wind``: its speed at SIM_WIND_T_ALT (60 m, the
+    default), below which SITL's default profile (SIM_WIND_T 0) is the flight model's own, so
+    ``wind.velocity_at`` is what SITL blows at any altitude."""
     if wind is None:
         return {}
-    return {"SIM_WIND_SPD": wind.speed_m_s, "SIM_WIND_DIR": wind.from_deg,
+    return {"SIM_WIND_SPD": wind.speed_at(fm.WIND_REFERENCE_M), "SIM_WIND_DIR": wind.from_deg,
             "SIM_WIND_TURB": turbulence}
-
-
-def sitl_wind_at(wind: fm.Wind, altitude_m: float) -> tuple[float, float]:
-    """The wind ArduPilot SITL blows at ``altitude_m`` (east, north): SIM_WIND_T 0, the
-    square-root profile up to SIM_WIND_T_ALT = 60 m."""
-    scale = math.sqrt(min(altitude_m, 60.0) / 60.0) * wind.speed_m_s / max(
-        wind.speed_at(altitude_m), 1e-9)
-    east, north = wind.velocity_at(altitude_m)
-    return east * scale, north * scale
 
 
 def upload_and_fly(plan: Path, speedup: float, params: dict[str, float] | None = None,
@@ -269,7 +262,7 @@ def fit_wind(wind: fm.Wind, turbulence: float, speedup: float) -> list[dict]:
     record = upload_and_fly(plan, speedup, sim_wind(wind, turbulence))
     bundle = read_plan(plan)
     facts = mission_facts(bundle)
-    blowing = sitl_wind_at(wind, facts.altitude_m)
+    blowing = wind.velocity_at(facts.altitude_m)
     measured = leg_data(bundle, record)[0]
     legs = slice(1, len(measured) + 1)
     waypoints = ~np.isnan(fm.polyline_legs(facts.points_xy)[1][legs])
