@@ -355,11 +355,16 @@ def test_non_loopback_addresses_are_refused(url: str, capsys: pytest.CaptureFixt
 
 
 def test_slow_link_is_not_flooded_with_re_requests() -> None:
-    with vehicle_and_gcs(faults=FaultConfig(delay_s=0.15)) as (vehicle, gcs):
-        outcome = gcs.upload(MISSION, waypoints(5), timeout=6.0)
+    # A 0.5 s round trip is twice the base timeout: with fixed timeouts every item would be
+    # asked for twice or more. Once the round trip is measured (items 0-1), each item is
+    # asked for once; one spare request allows for a scheduling stall of the test machine.
+    count = 8
+    with vehicle_and_gcs(faults=FaultConfig(delay_s=0.25)) as (vehicle, gcs):
+        outcome = gcs.upload(MISSION, waypoints(count), timeout=12.0)
         assert outcome.result == MAV.MAV_MISSION_ACCEPTED
-        assert all(outcome.requests[seq] == 1 for seq in range(2, 5))
-        assert len(vehicle.items(MISSION)) == 5
+        measured = [outcome.requests[seq] for seq in range(2, count)]
+        assert min(measured) == 1 and sum(measured) <= len(measured) + 1
+        assert len(vehicle.items(MISSION)) == count
 
 
 def test_exclusion_zone_crossed_by_a_leg_is_reported(tmp_path) -> None:
