@@ -176,7 +176,8 @@ def test_a_plan_command_stopped_by_a_signal_leaves_nothing_behind(tmp_path, name
     line, exit 128 + the signal, no folder, no staging folder, no process left."""
     driver = tmp_path / "driver.py"
     driver.write_text(f"""
-import os, sys, time
+import os, signal, sys, time
+signal.signal(signal.{name}, signal.SIG_DFL)  # as in a terminal, not ignored as under nohup
 import chaosmission.planning.pipeline as pipeline
 def slow(*args, **kwargs):
     open({str(tmp_path / "child.pid")!r}, "w").write(str(os.getpid()))

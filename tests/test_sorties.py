@@ -32,7 +32,10 @@ def _check_patrol(plan, patrol, limits):
         chaotic = sortie.uv[sortie.chaotic]
         np.testing.assert_array_equal(chaotic, plan.path.uv[sortie.path_first:sortie.path_last + 1])
     for before, after in zip(patrol.sorties, patrol.sorties[1:], strict=False):
-        assert after.path_first == before.path_last + 1
+        # Each sortie starts where the last one ended, so that the leg between them is flown
+        # (past that point only when not even that leg fits a battery).
+        assert after.path_first in (before.path_last, before.path_last + 1)
+        assert after.path_last > after.path_first or after.path_first == before.path_last + 1
         assert after.coverage_after >= before.coverage_after
 
 
@@ -128,6 +131,22 @@ def test_coverage_after_the_last_sortie_is_that_of_the_whole_flown_path():
     assert patrol.coverage_after[-1] == pytest.approx(exact, abs=1e-4)
     added = sum(s.coverage_added for s in patrol.sorties)
     assert added == pytest.approx(patrol.coverage_after[-1])
+
+
+def test_the_sorties_see_every_cell_the_path_sees():
+    """The leg between two sorties is flown by the second, so that a complete pass's figure
+    is what the tracks see (dropping it cost lshape's complete pass 0.3 points of R)."""
+    plan = plan_field("missions/farm.geojson", PlanSettings(seed=8, until_coverage=0.995,
+                                                            score_predictability=False))
+    patrol = plan_sorties(plan, SortieLimits(endurance_min=8.0))
+    assert len(patrol.sorties) >= 5
+    seen = plan.coverage_grid
+    by_path = covered_cells(seen, plan.path.uv, plan.settings.swath_m)
+    by_sorties = np.zeros_like(by_path)
+    for sortie in patrol.sorties:
+        by_sorties |= covered_cells(seen, sortie.uv, plan.settings.swath_m)
+    assert not (by_path & ~by_sorties).any()
+    assert patrol.path_waypoints_flown == len(plan.path.uv)
 
 
 @pytest.mark.parametrize(("name", "seed"), [("farm", 5), ("farm", 7), ("lshape", 5)])

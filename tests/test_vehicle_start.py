@@ -186,7 +186,11 @@ def test_battery_below_what_the_sortie_needs_is_refused(
         r"--endurance-min\); not uploaded \(charge or change the battery, or "
         r"--no-battery-check\)", line)
     assert match, line
-    assert int(match.group(1)) == math.ceil(float(match.group(2)) / 4 * 100 - 0.05)
+    shown_min = float(match.group(2))  # rounded to 0.1 min
+    needed = int(match.group(1))
+    lowest, highest = (math.ceil((shown_min + d) / 4 * 100) for d in (-0.05, 0.05))
+    assert lowest <= needed <= highest
+    assert needed > 80
     assert main(upload(farm, "--sim-battery", "80", "--no-battery-check")) == 0
     assert "battery check skipped (--no-battery-check)" in capsys.readouterr().out
     assert main(upload(farm, "--sim-battery", "100")) == 0

@@ -500,7 +500,7 @@ def patrol_report(patrol: Patrol, limits: SortieLimits, settings: MissionSetting
         "home": patrol.home_source,
         "stopped_by": patrol.stopped_by,
         "path_waypoints": patrol.path_waypoints,
-        "path_waypoints_flown": sum(s.path_last - s.path_first + 1 for s in patrol.sorties),
+        "path_waypoints_flown": patrol.path_waypoints_flown,
         "max_items": limits.max_items,
         "endurance_min": limits.endurance_min,
         "budget_km": limits.budget_km,

@@ -7,9 +7,9 @@ A chaotic path over a real field is tens or hundreds of kilometres long. Each so
 and fits both the vehicle's mission storage (``count_items`` of its waypoints: take-off,
 speed, end items included) and its endurance, as the firmware's flight model
 (:mod:`chaosmission.planning.flight_model`) times it: take-off, every leg with its corners, the
-legs home and the landing. Sortie k+1 resumes the chaotic path at the waypoint after
-sortie k's last one, so the patrol as a whole is still the planned chaotic sequence,
-never a restart of it.
+legs home and the landing. Sortie k+1 resumes the chaotic path at sortie k's last
+waypoint, so the patrol as a whole is still the planned chaotic sequence, never a restart
+of it, and the leg between two sorties is flown too: the tracks see all the path sees.
 
 Each sortie takes the longest run that fits, greedily. A cheap bound (the run's own
 modelled time, and the straight line home at cruise speed instead of the safe leg) rules
@@ -149,6 +149,14 @@ class Patrol:
         """Fraction of free cells covered after each sortie."""
         return [s.coverage_after for s in self.sorties]
 
+    @property
+    def path_waypoints_flown(self) -> int:
+        """Points of the chaotic path the sorties fly, each once (a sortie starts where the
+        one before it ended)."""
+        shared = sum(after.path_first == before.path_last
+                     for before, after in zip(self.sorties, self.sorties[1:], strict=False))
+        return sum(s.path_last - s.path_first + 1 for s in self.sorties) - shared
+
 
 def meagre(added: list[float], share: float = MEAGRE_SHARE) -> list[int]:
     """The 1-based numbers of the sorties that add less than ``share`` of the mean coverage
@@ -231,17 +239,26 @@ class _Splitter:
         return Patrol(sorties, tuple(self.plan.grid.to_local(*self.home)), self.home_source,
                       "path end", len(self.uv), self._shares())
 
-    def _ends(self, start: int, cap_s: float,
-              most: int | None = None) -> list[tuple[int, int]]:
+    def _ends(self, start: int, cap_s: float, most: int | None = None,
+              ended_at: int | None = None) -> list[tuple[int, int]]:
         """The (first, last) path indices of each sortie from ``start`` to the path's end,
         each the longest run that fits ``cap_s`` seconds; it stops once there are more
-        than ``most``."""
+        than ``most``. ``ended_at``: where the sortie before ``start`` ended, if any."""
         ends: list[tuple[int, int]] = []
         while start < len(self.uv) and (most is None or len(ends) <= most):
-            last = self._longest_run(start, math.inf, first=not ends, cap_s=cap_s)
-            ends.append((start, int(last)))
-            start = int(last) + 1
+            last = int(self._longest_run(start, math.inf, first=not ends, cap_s=cap_s))
+            if last == start == ended_at:
+                start += 1  # not even the leg on from the last sortie's end fits
+                continue
+            ends.append((start, last))
+            start, ended_at = self._resume(last), last
         return ends
+
+    def _resume(self, last: int) -> int:
+        """Where the sortie after one ending at path point ``last`` starts: at that point, so
+        that the leg on from it is flown too (the tracks see all the path sees); past the
+        path's end once it is flown."""
+        return last if last < len(self.uv) - 1 else len(self.uv)
 
     def _balanced(self, ends: list[tuple[int, int]]) -> list[tuple[int, int]]:
         """The same number of sorties with the last ones (:data:`BALANCE_TAIL`) evened out,
@@ -252,6 +269,7 @@ class _Splitter:
             return ends
         tail = min(len(ends), BALANCE_TAIL)
         start = ends[-tail][0]
+        ended_at = ends[-tail - 1][1] if len(ends) > tail else None
         times = [self._seconds(self._polyline(self._leg_out(first), first, last),
                                self._sized_end) for first, last in ends[-tail:]]
         mean = sum(times) / tail
@@ -260,7 +278,7 @@ class _Splitter:
             if cap >= max(times):
                 break
             try:
-                split = self._ends(start, cap, most=tail)
+                split = self._ends(start, cap, most=tail, ended_at=ended_at)
             except SortieError:  # a waypoint out of reach at this cap
                 continue
             if len(split) <= tail:
@@ -276,10 +294,13 @@ class _Splitter:
             if last is None:
                 stopped_by = "budget"
                 break
+            if sorties and last == start == sorties[-1].path_last:
+                start += 1  # not even the leg on from the last sortie's end fits
+                continue
             sortie = self._build(len(sorties) + 1, start, last)
             sorties.append(sortie)
             flown_m += sortie.length_m
-            start = last + 1
+            start = self._resume(last)
         return Patrol(tuple(sorties), tuple(self.plan.grid.to_local(*self.home)),
                       self.home_source, stopped_by, len(self.uv), self._shares())
 

@@ -59,8 +59,9 @@ DEFAULT_RESOLUTION_M = 1.0
 DEFAULT_N1 = 420
 # The command's default guided plan is one complete pass: one loop of the guided iterations
 # (N1), then the completion phase until this share of what the camera can reach (R,
-# chaosmission.planning.reach) is seen, then home (the sorties leave out the leg between two
-# of them, so the tracks see a little less than the path). The completion heads for what is
+# chaosmission.planning.reach) is seen, then home: half a point above the 99 % a complete
+# pass promises, for what the vehicle's own track misses (SITL flights see 0.1-0.2 points
+# less than the plan's figure, docs/benchmarks.md). The completion heads for what is
 # left, so it reaches 90 and 99 % of R in less flight time than further guided loops
 # (bench/reach.py, docs/benchmarks.md).
 PASS_COVERAGE = 0.995
