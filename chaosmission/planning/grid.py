@@ -217,12 +217,35 @@ def piece_windows(mask: np.ndarray) -> tuple[np.ndarray, list[tuple[slice, slice
                     for j0, j1, i0, i1 in zip(*bounds, strict=True)]
 
 
+def piece_sizes(mask: np.ndarray) -> np.ndarray:
+    """The cell count of each 4-connected piece of ``mask``, in :func:`label_pieces`' order
+    (piece 1 first): from the row runs, without the table of a label per cell (on a 9 M-cell
+    grid that table and its painting cost 70 MB)."""
+    _, starts, ends, run_label, pieces = _run_pieces(mask)
+    return np.bincount(run_label, weights=ends - starts, minlength=pieces + 1)[1:].astype(
+        np.int64)
+
+
 def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
     """Labels, their number, and the row runs with each run's label."""
     labels = np.zeros(mask.shape, dtype=np.int32)
-    rows, starts, ends = row_runs(mask)
+    rows, starts, ends, run_label, pieces = _run_pieces(mask)
     if not len(rows):
         return labels, 0, (rows, starts, ends, rows)
+    # Painted as steps: + label where a run starts, - where it ends, summed along the rows.
+    steps = np.zeros(mask.size + 1, dtype=np.int32)
+    np.add.at(steps, rows * mask.shape[1] + starts, run_label)
+    np.add.at(steps, rows * mask.shape[1] + ends, -run_label)
+    np.cumsum(steps[:-1], out=labels.reshape(-1))
+    return labels, pieces, (rows, starts, ends, run_label)
+
+
+def _run_pieces(mask: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The row runs of ``mask`` (row, first column, end column), each run's piece label (1,
+    2, ... in the row-major order of each piece's first cell) and the number of pieces."""
+    rows, starts, ends = row_runs(mask)
+    if not len(rows):
+        return rows, starts, ends, rows.astype(np.int32), 0
     width = mask.shape[1] + 1
     # The runs of the row above that overlap each run form one index range [lo, hi).
     lo = np.searchsorted(rows * width + ends, (rows - 1) * width + starts, side="right")
@@ -235,12 +258,7 @@ def _pieces(mask: np.ndarray) -> tuple[np.ndarray, int, tuple[np.ndarray, ...]]:
     rank = np.empty_like(first_run)
     rank[np.argsort(first_run)] = np.arange(pieces)
     run_label = (rank[piece] + 1).astype(np.int32)
-    # Painted as steps: + label where a run starts, - where it ends, summed along the rows.
-    steps = np.zeros(mask.size + 1, dtype=np.int32)
-    np.add.at(steps, rows * mask.shape[1] + starts, run_label)
-    np.add.at(steps, rows * mask.shape[1] + ends, -run_label)
-    np.cumsum(steps[:-1], out=labels.reshape(-1))
-    return labels, pieces, (rows, starts, ends, run_label)
+    return rows, starts, ends, run_label, pieces
 
 
 # Unreachable pockets of free cells (cut off from the rest by the margins) are dropped when

@@ -22,15 +22,18 @@ from chaosmission.core.arrays import ranges, run_heads, run_tails, sorted_unique
 from chaosmission.field.projection import LocalFrame
 from chaosmission.planning.coverage import COMPLETION, TRANSITION, CoveragePath
 from chaosmission.planning.flight_model import FlightModel
-from chaosmission.planning.grid import Grid, label_pieces
-from chaosmission.planning.swath import capsule_cells
+from chaosmission.planning.grid import Grid, piece_sizes
+from chaosmission.planning.swath import capsule_cells, capsule_row_span
 
 DEFAULT_SWATH_M = 10.0
 # Legs go through the swath raster in batches of about this many cells: each cell of a
 # batch costs a few dozen bytes in the passes below, so this bounds their memory (about five
-# megabytes) on any field, at no cost in speed. It adds to swath_passes' five tables of a
-# value per cell (215 MB on a 9 M-cell grid), which the command's peak is made of.
+# megabytes) on any field, at no cost in speed.
 BATCH_CELLS = 100_000
+# swath_passes' revisit tables hold this many cells' rows at a time (20 bytes a cell):
+# on a 9 M-cell grid, a band rather than every cell at once keeps 160 MB off the
+# command's peak, for the legs streamed once per band they reach.
+BAND_CELLS = 1 << 20
 
 
 @dataclass(frozen=True)
@@ -88,18 +91,28 @@ def mark_covered(covered: np.ndarray, grid: Grid, uv: np.ndarray, swath_m: float
     return newly
 
 
-def swath_batches(grid: Grid, uv: np.ndarray, swath_m: float
+def swath_batches(grid: Grid, uv: np.ndarray, swath_m: float,
+                  band: tuple[int, int] | None = None
                   ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """(leg, flat cell index) of every cell whose centre lies within swath/2 of a leg of
-    ``uv``, legs in order and each leg's cells row by row, in batches of consecutive legs
-    of about ``BATCH_CELLS`` cells (estimated from the legs' lengths)."""
+    ``uv`` (in the grid rows [j0, j1) of ``band``, if given), legs in order and each leg's
+    cells row by row, in batches of consecutive legs of about ``BATCH_CELLS`` cells
+    (estimated from the legs' lengths, and the share of their rows in the band)."""
     r, cols = grid.resolution_m, grid.shape[1]
-    estimate = np.cumsum((leg_lengths(uv) + swath_m) * (swath_m + r) / r**2)
+    estimate = (leg_lengths(uv) + swath_m) * (swath_m + r) / r**2
+    legs = np.arange(len(estimate))
+    if band is not None:
+        j0, j1 = capsule_row_span(grid, uv[:-1], uv[1:], swath_m / 2.0)
+        b0, b1 = np.maximum(j0, band[0]), np.minimum(j1, band[1])
+        legs = np.flatnonzero(b1 > b0)
+        estimate = estimate[legs] * (b1 - b0)[legs] / (j1 - j0)[legs]
+    estimate = np.cumsum(estimate)
     cuts = (np.flatnonzero(np.diff(estimate // BATCH_CELLS)) + 1).tolist()
     for lo, hi in zip([0, *cuts], [*cuts, len(estimate)], strict=True):
         if hi > lo:
-            leg, row, col = capsule_cells(grid, uv[lo:hi], uv[lo + 1:hi + 1], swath_m / 2.0)
-            yield leg + lo, row * cols + col
+            ids = legs[lo:hi]
+            leg, row, col = capsule_cells(grid, uv[ids], uv[ids + 1], swath_m / 2.0, band)
+            yield ids[leg], row * cols + col
 
 
 def swath_cells_shape(grid: Grid, size: float) -> tuple[int, int]:
@@ -116,8 +129,11 @@ def legs_per_swath_cell(grid: Grid, uv: np.ndarray, size: float) -> np.ndarray:
     samples, leg = sample_polyline(uv, size / 4.0)
     ci = np.clip(((samples[:, 0] - grid.origin_u) // size).astype(np.int64), 0, ncols - 1)
     cj = np.clip(((samples[:, 1] - grid.origin_v) // size).astype(np.int64), 0, nrows - 1)
-    pairs = np.unique(np.column_stack([leg, cj * ncols + ci]), axis=0)
-    return np.bincount(pairs[:, 1], minlength=nrows * ncols).reshape(nrows, ncols)
+    # Each (leg, cell) pair once, as one integer: a sort of a million of them, where
+    # np.unique of the pairs as rows takes several copies of them.
+    cells = nrows * ncols
+    pairs = sorted_unique(leg * cells + (cj * ncols + ci))
+    return np.bincount(pairs % cells, minlength=cells).reshape(nrows, ncols)
 
 
 def free_swath_cells(grid: Grid, size: float) -> np.ndarray:
@@ -204,14 +220,15 @@ def first_cover_leg(grid: Grid, uv: np.ndarray, swath_m: float) -> np.ndarray:
     return _first_on_free(first, grid)
 
 
-def _sorted_batches(grid: Grid, uv: np.ndarray, swath_m: float
+def _sorted_batches(grid: Grid, uv: np.ndarray, swath_m: float,
+                    band: tuple[int, int] | None = None
                     ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """:func:`swath_batches` of the polyline (a path of one point is one leg of length 0),
     each batch sorted by cell, then leg: (cell, leg, whether it is its cell's first)."""
     uv = np.asarray(uv, float).reshape(-1, 2)
     if len(uv) == 1:
         uv = np.vstack([uv, uv])
-    for leg, cell in swath_batches(grid, uv, swath_m):
+    for leg, cell in swath_batches(grid, uv, swath_m, band):
         order = np.lexsort((leg, cell))
         cell, leg = cell[order], leg[order]
         yield cell, leg, run_heads(cell)
@@ -288,17 +305,30 @@ def surveillance(grid: Grid, uv: np.ndarray, swath_m: float, model: FlightModel
 
 
 def _surveillance(grid: Grid, uv: np.ndarray, passes: SwathPasses) -> Surveillance:
-    gap_labels, count = label_pieces(grid.free & (passes.first < 0))
-    largest = int(np.bincount(gap_labels.ravel())[1:].max()) if count else 0
+    sizes = piece_sizes(grid.free & (passes.first < 0))
+    largest = int(sizes.max()) if len(sizes) else 0
     cum = cumulative_length(uv)
-    first = passes.first[grid.free]
     # Cells reached by the end of each leg; a cell counts once its first leg is flown.
-    per_leg = np.bincount(first[first >= 0], minlength=len(cum) - 1)
+    per_leg = _first_cover_counts(grid, passes.first, max(len(cum) - 1, 1))
     reached_at = cum[np.minimum(np.arange(len(per_leg)) + 1, len(cum) - 1)]
-    curve = tuple(float(per_leg[reached_at <= cum[-1] * k / 10].sum() / len(first))
+    free_cells = int(grid.free.sum())
+    curve = tuple(float(per_leg[reached_at <= cum[-1] * k / 10].sum() / free_cells)
                   for k in range(1, 11))
     return Surveillance(passes.revisit_mean_min, passes.revisit_max_min,
                         passes.cells_revisited_share, largest * grid.cell_area_m2, curve)
+
+
+def _first_cover_counts(grid: Grid, first: np.ndarray, legs: int) -> np.ndarray:
+    """How many free cells each of ``legs`` legs covers first (a path of one point has one
+    leg, of length 0), counted ``BAND_CELLS`` cells' rows at a time: the free cells' legs
+    of a 9 M-cell grid at once, and their 64-bit copy for the count, were 90 MB."""
+    per_leg = np.zeros(legs, dtype=np.int64)
+    rows, cols = grid.shape
+    band_rows = max(1, BAND_CELLS // cols)
+    for j0 in range(0, rows, band_rows):
+        band = first[j0:j0 + band_rows][grid.free[j0:j0 + band_rows]]
+        per_leg += np.bincount(band[band >= 0], minlength=legs)
+    return per_leg
 
 
 @dataclass(frozen=True)
@@ -316,49 +346,91 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
                  ) -> SwathPasses:
     """First cover leg per cell, and (mean over cells of their mean revisit interval,
     largest interval, share of free cells passed over at least twice), ``minutes`` being
-    the modelled time at each point, streaming the legs in batches."""
-    cells = grid.free.size
-    first = np.full(cells, -1, dtype=np.int32)
-    last_leg = np.full(cells, -2, dtype=np.int32)
-    last_pass = np.full(cells, -1, dtype=np.int32)  # the leg each cell's last pass began on
-    total = np.zeros(cells)
-    gaps = np.zeros(cells, dtype=np.int32)
+    the modelled time at each point, streaming the legs in batches.
+
+    The revisit tables (a cell's last leg, the leg its last pass began on, its summed
+    intervals and their count) are held for one band of ``BAND_CELLS`` cells' rows at a
+    time, each band streaming the legs that reach it: a cell's figures come from its own
+    passes in leg order, whichever band it is counted in, and on a 9 M-cell grid the
+    tables of every cell at once were the command's peak. The cells' mean intervals are
+    kept in row-major order, so that their mean is the one of all cells at once."""
+    rows, cols = grid.shape
+    first = np.full(grid.free.size, -1, dtype=np.int32)
     free = grid.free.ravel()
+    band_rows = max(1, BAND_CELLS // cols)
+    tables = _RevisitTables(band_rows * cols)
+    means = np.empty(int(free.sum()))  # the mean interval of each cell passed twice
+    seen = 0
     worst = 0.0  # the largest interval of a free cell: no per-cell maximum is needed
-    for cell, leg, head in _sorted_batches(grid, uv, swath_m):
-        _note_first(first, cell[head], leg[head])
+    for j0 in range(0, rows, band_rows):
+        band = (j0, min(j0 + band_rows, rows))
+        tables.clear()
+        offset = j0 * cols
+        for cell, leg, head in _sorted_batches(grid, uv, swath_m, band):
+            _note_first(first, cell[head], leg[head])
+            worst = max(worst, tables.add(cell - offset, leg, head, minutes,
+                                          free[cell]))
+        seen += tables.means(free[offset:band[1] * cols], means[seen:])
+    first = _first_on_free(first, grid)
+    if not seen:
+        return SwathPasses(first, None, None, 0.0)
+    return SwathPasses(first, float(means[:seen].mean()), worst, float(seen / free.sum()))
+
+
+class _RevisitTables:
+    """Per cell of one band of rows (indices from its first cell): the last leg whose swath
+    covered it, the leg its last pass began on, its summed revisit intervals and their
+    count, updated batch by batch in leg order (:func:`swath_passes`)."""
+
+    def __init__(self, cells: int) -> None:
+        self.last_leg = np.empty(cells, dtype=np.int32)
+        self.last_pass = np.empty(cells, dtype=np.int32)
+        self.total = np.empty(cells)
+        self.gaps = np.empty(cells, dtype=np.int32)
+
+    def clear(self) -> None:
+        """No cell passed over yet: the start of a band."""
+        self.last_leg.fill(-2)
+        self.last_pass.fill(-1)
+        self.total.fill(0.0)
+        self.gaps.fill(0)
+
+    def add(self, cell: np.ndarray, leg: np.ndarray, head: np.ndarray, minutes: np.ndarray,
+            on_free: np.ndarray) -> float:
+        """One batch sorted by cell, then leg (``head``: a cell's first entry in it; cells
+        of this band, ``on_free`` where they are free): a pass begins on a leg that does
+        not follow the cell's last one, and its interval is the time since the cell's last
+        pass began. Returns the largest interval of a free cell in the batch (0 if none)."""
         previous = np.empty_like(leg)
         previous[1:] = leg[:-1]
-        previous[head] = last_leg[cell[head]]
+        previous[head] = self.last_leg[cell[head]]
         starts = leg - previous > 1
         pass_cell, pass_leg = cell[starts], leg[starts]
         pass_time = minutes[pass_leg]
         first_of_cell = run_heads(pass_cell)
         before = np.empty_like(pass_time)
         before[1:] = pass_time[:-1]
-        earlier = last_pass[pass_cell[first_of_cell]]
+        earlier = self.last_pass[pass_cell[first_of_cell]]
         before[first_of_cell] = np.where(earlier >= 0, minutes[np.maximum(earlier, 0)], np.nan)
         interval = pass_time - before
         known = ~np.isnan(interval)
         if known.any():
-            _accumulate(total, gaps, pass_cell[known], interval[known])
-        on_free = known & free[pass_cell]  # swaths cross blocked cells too
-        if on_free.any():
-            worst = max(worst, float(interval[on_free].max()))
+            _accumulate(self.total, self.gaps, pass_cell[known], interval[known])
+        worst = known & on_free[starts]  # swaths cross blocked cells too
         tail = run_tails(cell)
-        last_leg[cell[tail]] = leg[tail]
+        self.last_leg[cell[tail]] = leg[tail]
         pass_tail = run_tails(pass_cell)
-        last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
-    del last_leg, last_pass
-    seen = free & (gaps > 0)
-    first = _first_on_free(first, grid)
-    if not seen.any():
-        return SwathPasses(first, None, None, 0.0)
-    # Each cell's mean interval in place of its total: on a 9 M-cell grid a quotient of
-    # the two tables' copies would add a table of floats and one of counts to the peak.
-    np.divide(total, gaps, out=total, where=seen)
-    return SwathPasses(first, float(total[seen].mean()), worst,
-                       float(seen.sum() / free.sum()))
+        self.last_pass[pass_cell[pass_tail]] = pass_leg[pass_tail]
+        return float(interval[worst].max()) if worst.any() else 0.0
+
+    def means(self, free: np.ndarray, out: np.ndarray) -> int:
+        """Write the mean interval of each free cell of the band passed over at least twice
+        (``free``: the band's free mask) into ``out``, in row-major order; returns their
+        number."""
+        seen = free & (self.gaps[:len(free)] > 0)
+        count = int(seen.sum())
+        np.divide(self.total[:len(free)][seen], self.gaps[:len(free)][seen], out=out[:count])
+        return count
 
 
 def _accumulate(total: np.ndarray, count: np.ndarray, cells: np.ndarray,

@@ -21,25 +21,28 @@ CENTRE_TOLERANCE = 1e-9
 PIECE_TOLERANCE = 1e-7
 
 
-def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
+def capsule_runs(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float,
+                 band: tuple[int, int] | None = None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Runs of cells within ``radius`` of legs p[k] -> q[k] (grid-frame metres).
 
-    Returns (leg, row, first column, end column) arrays, end exclusive, clipped to the grid;
-    legs in order, each leg's rows ascending; rows with no cell are left out.
+    Returns (leg, row, first column, end column) arrays, end exclusive, clipped to the grid
+    (and to the rows [j0, j1) of ``band``, if given); legs in order, each leg's rows
+    ascending; rows with no cell are left out.
     """
-    leg, row, first, end = capsule_spans(grid, p, q, radius)
+    leg, row, first, end = capsule_spans(grid, p, q, radius, band)
     keep = end > first
     return leg[keep], row[keep], first[keep], end[keep]
 
 
-def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
+def capsule_spans(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float,
+                  band: tuple[int, int] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`capsule_runs` with every grid row a leg's capsule spans kept, as an empty run
     (end = first) where it holds no cell centre: what a count over runs needs, without the
     cost of leaving the empty ones out."""
     p, q = _legs(p, q)
-    leg, row = capsule_rows(grid, p, q, radius)
+    leg, row = capsule_rows(grid, p, q, radius, band)
     return leg, row, *row_spans(grid, p, q, radius, leg, row)
 
 
@@ -49,18 +52,26 @@ def _legs(p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             np.atleast_2d(q).astype(float, copy=False))
 
 
-def capsule_rows(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """(leg, row) for every grid row the capsule of a leg p[k] -> q[k] spans: legs in
-    order, each leg's rows ascending."""
+def capsule_rows(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float,
+                 band: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(leg, row) for every grid row the capsule of a leg p[k] -> q[k] spans (of the rows
+    [j0, j1) of ``band``, if given): legs in order, each leg's rows ascending."""
+    j0, j1 = capsule_row_span(grid, p, q, radius, band)
+    return ranges(j0, np.maximum(j1 - j0, 0))
+
+
+def capsule_row_span(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float,
+                     band: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The grid rows [j0, j1) per leg p[k] -> q[k] that its capsule spans, clipped to the
+    grid and to the rows of ``band`` (j1 <= j0 where it spans none of them)."""
     p, q = _legs(p, q)
     r = grid.resolution_m
-    rows = grid.shape[0]
+    low, high = (0, grid.shape[0]) if band is None else band
     lo_v = np.minimum(p[:, 1], q[:, 1]) - radius
     hi_v = np.maximum(p[:, 1], q[:, 1]) + radius
-    j0 = np.clip(np.ceil((lo_v - grid.origin_v) / r - 0.5).astype(np.int64), 0, rows)
-    j1 = np.clip(np.floor((hi_v - grid.origin_v) / r - 0.5).astype(np.int64) + 1, 0, rows)
-    return ranges(j0, np.maximum(j1 - j0, 0))
+    j0 = np.clip(np.ceil((lo_v - grid.origin_v) / r - 0.5).astype(np.int64), low, high)
+    j1 = np.clip(np.floor((hi_v - grid.origin_v) / r - 0.5).astype(np.int64) + 1, low, high)
+    return j0, j1
 
 
 def capsule_columns(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
@@ -222,9 +233,11 @@ def _united_ends(p: np.ndarray, q: np.ndarray, v: np.ndarray, radius: float
     return lo, hi
 
 
-def capsule_cells(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float
+def capsule_cells(grid: Grid, p: np.ndarray, q: np.ndarray, radius: float,
+                  band: tuple[int, int] | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every (leg, row, column) with the cell centre within ``radius`` of the leg."""
-    leg, row, first, end = capsule_runs(grid, p, q, radius)
+    """Every (leg, row, column) with the cell centre within ``radius`` of the leg (in the
+    rows [j0, j1) of ``band``, if given)."""
+    leg, row, first, end = capsule_runs(grid, p, q, radius, band)
     idx, col = ranges(first, end - first)
     return leg[idx], row[idx], col
