@@ -168,8 +168,10 @@ EDGE_CANDIDATES = 1
 # An entry's candidates keep this many swaths from the target's sides (a quarter: room to
 # vary in a small sub-region, which half a swath would collapse to its centre).
 ENTRY_INSET_SWATHS = 0.25
-# Columns per tile of the coverage raster's running counts (see CoverageRaster).
+# Columns per tile of the coverage raster's running counts (see CoverageRaster): a count
+# within a tile is less than this, so it fits the counts' COUNT_WITHIN type.
 COUNT_TILE = 128
+COUNT_WITHIN = np.uint8
 # Distances computed at once when snapping points to their nearest gap (see nearest).
 NEAREST_BLOCK = 1 << 18
 # The covered share from which a leg's gain skips the rows with no uncovered cell near it:
@@ -349,9 +351,10 @@ class CoverageRaster:
         self._changed((0, rows, 0, cols))
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
-        # (0 at every tile start); _tiles[r, t]: tile t's count; _before[r, t]: the counts
-        # of the tiles left of tile t.
-        self._within = np.zeros((rows, cols + 1), dtype=np.int32)
+        # (0 at every tile start), a byte each: a table of a value per cell, on a 9 M-cell
+        # grid 9 MB instead of 36 in the planner and again in the observer's replay;
+        # _tiles[r, t]: tile t's count; _before[r, t]: the counts of the tiles left of t.
+        self._within = np.zeros((rows, cols + 1), dtype=COUNT_WITHIN)
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
         self._recount(np.arange(rows))
