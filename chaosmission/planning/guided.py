@@ -340,11 +340,13 @@ class CoverageRaster:
         self.radius = radius
         self.free_cells = int(grid.free.sum())
         self.version = 0
+        self.passes = 0
         self._boxes: list[tuple[int, int, int, int]] = [(0, 0, 0, 0)]
         self.reset()
 
     def reset(self) -> None:
-        """Every free cell uncovered: the start of a pass."""
+        """Every free cell uncovered: the start of a pass (``passes`` counts them)."""
+        self.passes += 1
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
         rows, cols = self.uncovered.shape
@@ -531,7 +533,9 @@ class GuidedPolicy:
         self._lapped: set[Rect] = set()
         self._affines: dict[tuple[Rect, float], tuple[float, float, float, float]] = {}
         self._gaps_of: CoverageRaster | None = None
-        self._gaps: dict[Rect, tuple[int, np.ndarray]] = {}
+        self._gaps_pass = 0
+        # Per rectangle: the raster's version, its gap centres and their cells' flat indices.
+        self._gaps: dict[Rect, tuple[int, np.ndarray, np.ndarray]] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
@@ -650,19 +654,25 @@ class GuidedPolicy:
         target), a cell beyond its sides seen from the nearest point inside: where its
         completion candidates snap to. Kept until a change of the raster touches the
         window: a completion entry and the guess that steers it snap into the same few
-        rectangles, waypoint after waypoint, and a leg changes the cells of one or two."""
+        rectangles, waypoint after waypoint, and a leg changes the cells of one or two.
+        After such a change only the kept cells still uncovered stay, in their order: a
+        pass only ever covers more cells, so they are the window's gaps as a new look at
+        it would find them, at the cost of the gaps alone instead of the whole window."""
         raster = self.raster
-        if self._gaps_of is not raster:
-            self._gaps_of, self._gaps = raster, {}
+        if self._gaps_of is not raster or self._gaps_pass != raster.passes:
+            self._gaps_of, self._gaps_pass, self._gaps = raster, raster.passes, {}
         if rect in self._gaps:
-            since, centres = self._gaps[rect]
-            if not raster.changed_within(since, self._window(rect)):
-                self._gaps[rect] = (raster.version, centres)
-                return centres
-        cells = self._cells(rect)
+            since, centres, cells = self._gaps[rect]
+            if raster.changed_within(since, self._window(rect)):
+                left = np.take(raster.uncovered.reshape(-1), cells)
+                if not left.all():
+                    centres, cells = centres[left], cells[left]
+            self._gaps[rect] = (raster.version, centres, cells)
+            return centres
+        window = self._cells(rect)
         if self._band:
-            cells = cells & self._reach(rect)
-        j, i = np.nonzero(cells)
+            window = window & self._reach(rect)
+        j, i = np.nonzero(window)
         g = self.raster.grid
         i0, _, j0, _ = self._window(rect)
         r = g.resolution_m
@@ -672,7 +682,8 @@ class GuidedPolicy:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        self._gaps[rect] = (raster.version, centres)
+        cells = (j0 + j) * raster.uncovered.shape[1] + (i0 + i)
+        self._gaps[rect] = (raster.version, centres, cells)
         return centres
 
     def _candidates(self, draw: Draw) -> np.ndarray:
