@@ -388,7 +388,8 @@ class Exporter:
     def report_sections(self, plan: Plan) -> dict:
         """What the exports add to report.json."""
         patrol = self.patrol(plan)
-        sorties = [sortie_report(s, plan.coverage_grid.free_area_m2) for s in patrol.sorties]
+        area_m2 = plan.coverage_grid.free_area_m2  # a sum over every cell: once, not per sortie
+        sorties = [sortie_report(s, area_m2) for s in patrol.sorties]
         return {
             "sorties": sorties,
             "patrol": patrol_report(patrol, self.limits, self.settings),
