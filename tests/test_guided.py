@@ -605,7 +605,7 @@ def test_narrow_subregions_and_the_completion_accept_more_candidates():
     policy = GuidedPolicy(grid, 5.0, key_from_seed(15), 4, accept_share=0.8)
     shares = []
 
-    def take(draw, points, score, first=None):
+    def take(draw, points, score):
         shares.append(draw.accept_share)
         return (float(points[0, 0]), float(points[0, 1]))
 

@@ -187,17 +187,6 @@ Point = tuple[float, float]
 
 
 @dataclass(frozen=True)
-class GuessRound:
-    """A round of the guess's candidate sets drawn ahead (see
-    ``GuidedPolicy._rated_with_guess``): the points, their (score, new cells per metre),
-    and the guess's generator state before they were drawn."""
-
-    points: np.ndarray
-    rated: tuple[np.ndarray, np.ndarray]
-    state: dict
-
-
-@dataclass(frozen=True)
 class Draw:
     """What a set of candidates is drawn for: the rectangle and its inset, how many draws of
     every orbit are pooled, whether a candidate whose leg covers no uncovered cell snaps to
@@ -754,23 +743,23 @@ class GuidedPolicy:
         return gains / np.maximum(seconds, self.min_leg / self.flight_model.cruise_m_s), per_metre
 
     def choices(self, draw: Draw, start: Point, rng: np.random.Generator, sets: int,
-                away_from: np.ndarray | None = None, first: GuessRound | None = None
-                ) -> np.ndarray:
+                away_from: np.ndarray | None = None) -> np.ndarray:
         """Where the choice rule goes from ``start`` with candidate sets drawn from
         ``rng`` instead of the key (uniform on the torus, as the keyed states are to
         anyone without the key): the greedy choice if ``away_from`` is None, else the
         acceptable candidate farthest from ``away_from``. Sets
         whose best fails the draw's bar are not flown, so they are dropped. This is what
-        an observer can simulate. ``first``: the first round, already drawn from ``rng``
-        and rated (``_rated_with_guess``)."""
+        an observer can simulate."""
         k = len(self.orbits.states) * draw.pooled
         chosen: list[np.ndarray] = []
         for _ in range(GUESS_ROUNDS):
-            if first is None:
-                points, flyable = self._round(draw, start, rng, sets)
-                rated = self._rated(start, points, flyable)
+            points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw, start)
+            if draw.keyed:
+                flyable = self._flyable(draw, start, points).reshape(sets, k)
+                flyable = self._one_target(draw, flyable, rng.uniform(size=sets))
+                rated = self._rated(start, points, flyable.reshape(-1))
             else:
-                points, rated, first = first.points, first.rated, None
+                rated = self.scored(draw, start, points)
             score, per_metre = (r.reshape(sets, k) for r in rated)
             points = points.reshape(sets, k, 2)
             # A keyed set's per_metre is its chosen target's alone; with the bar of 0 every
@@ -782,46 +771,14 @@ class GuidedPolicy:
                 break
         return np.vstack(chosen)
 
-    def _round(self, draw: Draw, start: Point, rng: np.random.Generator, sets: int
-               ) -> tuple[np.ndarray, np.ndarray]:
-        """One round of ``choices``: ``sets`` candidate sets drawn from ``rng`` and placed,
-        and which candidates may be flown (see ``scored``; a keyed draw's of one target
-        per set, see ``_one_target``)."""
-        k = len(self.orbits.states) * draw.pooled
-        points = self.place(rng.uniform(0.0, TWO_PI, (sets * k, 2)), draw, start)
-        if draw.keyed:
-            flyable = self._flyable(draw, start, points).reshape(sets, k)
-            return points, self._one_target(draw, flyable, rng.uniform(size=sets)).reshape(-1)
-        if draw.targets:
-            return points, self._flyable(draw, start, points)
-        return points, np.ones(len(points), dtype=bool)
-
-    def _rated_with_guess(self, draw: Draw, points: np.ndarray, flyable: np.ndarray
-                          ) -> tuple[np.ndarray, GuessRound]:
-        """The scores of ``_rated`` for the candidates from the last waypoint, and the
-        first round of the guess that ``_take`` may steer them away from, drawn from the
-        guess's generator and rated in the same call: a rating's cost is mostly its fixed
-        number of numpy calls (some hundreds, through the swath raster and the flight
-        model's speed search), hardly its legs, and each leg's rates are its own. The
-        round is drawn before it is known to be needed; ``_take`` puts the generator back
-        when it is not."""
-        state = self._guess_rng.bit_generator.state
-        guess_points, guess_flyable = self._round(draw, self.last, self._guess_rng, GUESS_SETS)
-        score, per_metre = self._rated(self.last, np.vstack([points, guess_points]),
-                                       np.concatenate([flyable, guess_flyable]))
-        n = len(points)
-        return score[:n], GuessRound(guess_points, (score[n:], per_metre[n:]), state)
-
     def guess(self, draw: Draw, start: Point, rng: np.random.Generator,
-              sets: int | None = None, away_from: np.ndarray | None = None,
-              first: GuessRound | None = None) -> np.ndarray:
+              sets: int | None = None, away_from: np.ndarray | None = None) -> np.ndarray:
         """The best single guess of the next waypoint from ``start``: the geometric median
         of ``choices`` among ``sets`` candidate sets (default ``GUESS_SETS``; the
-        rectangle's centre if no set passes the bar; ``first``, their first round if
-        drawn already). Without ``away_from`` that is where the greedy choice goes, the
-        planner's estimate of an observer's guess."""
+        rectangle's centre if no set passes the bar). Without ``away_from`` that is where
+        the greedy choice goes, the planner's estimate of an observer's guess."""
         chosen = self.choices(draw, start, rng, GUESS_SETS if sets is None else sets,
-                              away_from, first)
+                              away_from)
         return geometric_median(chosen) if len(chosen) else np.array(draw.rect.centre)
 
     def _one_target(self, draw: Draw, flyable: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -836,17 +793,13 @@ class GuidedPolicy:
         target = np.argmax(np.cumsum(open_, axis=1) > rank[:, None], axis=1)
         return flyable & (block[None, :] == target[:, None])
 
-    def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray,
-              first: GuessRound | None = None) -> Point:
+    def _take(self, draw: Draw, points: np.ndarray, score: np.ndarray) -> Point:
         """Fly the candidate the choice rule picks and re-key the orbit it came from
         (draws are pooled in blocks of one point per orbit, so that is its index modulo
-        the number of orbits). ``first``: the first round of the guess, drawn already
-        (``_rated_with_guess``); unused, it is given back to the guess's generator."""
+        the number of orbits)."""
         guess, share = None, self._share(draw)
         if acceptable(score, share).sum() > 1:
-            guess = self.guess(draw, self.last, self._guess_rng, first=first)
-        elif first is not None:
-            self._guess_rng.bit_generator.state = first.state
+            guess = self.guess(draw, self.last, self._guess_rng)
         best = int(pick(points[None], score[None], guess, share)[0])
         self.orbits.rekey(best % len(self.orbits.states))
         return self._fly((float(points[best, 0]), float(points[best, 1])))
@@ -1021,8 +974,8 @@ class GuidedPolicy:
             return 0, np.empty((0, 2))
         if draw.keyed:
             flyable = self._one_target(draw, flyable[None], np.array([self.orbits.uniform()]))[0]
-        score, first = self._rated_with_guess(draw, points, flyable)
-        u, v = self._take(draw, points, score, first)
+        score, _ = self._rated(self.last, points, flyable)
+        u, v = self._take(draw, points, score)
         # The stop whose rectangle holds the point (candidates are inset or snapped to
         # cell centres, so it lies inside one; the nearest, should it sit on a shared side).
         which = int(np.argmin(distances_to(rect_bounds(rects), u, v)))

@@ -214,9 +214,9 @@ class ObservedGuided(GuidedPolicy):
         self._phase = "completion" if completing else "transition"
         return super().enter(rects, point, completing)
 
-    def _take(self, draw: Draw, points, score, first=None):
+    def _take(self, draw: Draw, points, score):
         seen = (self.last, self.previous, len(self._updates))
-        actual = super()._take(draw, points, score, first)
+        actual = super()._take(draw, points, score)
         self.record.add(lambda: self._guess_after(draw, *seen), np.asarray(actual),
                         self._phase)
         return actual
