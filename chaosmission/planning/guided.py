@@ -168,8 +168,10 @@ EDGE_CANDIDATES = 1
 # An entry's candidates keep this many swaths from the target's sides (a quarter: room to
 # vary in a small sub-region, which half a swath would collapse to its centre).
 ENTRY_INSET_SWATHS = 0.25
-# Columns per tile of the coverage raster's running counts (see CoverageRaster).
+# Columns per tile of the coverage raster's running counts (see CoverageRaster): a count
+# within a tile is less than this, so it fits the counts' COUNT_WITHIN type.
 COUNT_TILE = 128
+COUNT_WITHIN = np.uint8
 # Distances computed at once when snapping points to their nearest gap (see nearest).
 NEAREST_BLOCK = 1 << 18
 # The covered share from which a leg's gain skips the rows with no uncovered cell near it:
@@ -338,20 +340,23 @@ class CoverageRaster:
         self.radius = radius
         self.free_cells = int(grid.free.sum())
         self.version = 0
+        self.passes = 0
         self._boxes: list[tuple[int, int, int, int]] = [(0, 0, 0, 0)]
         self.reset()
 
     def reset(self) -> None:
-        """Every free cell uncovered: the start of a pass."""
+        """Every free cell uncovered: the start of a pass (``passes`` counts them)."""
+        self.passes += 1
         self.uncovered = self.grid.free.copy()
         self.covered_cells = 0
         rows, cols = self.uncovered.shape
         self._changed((0, rows, 0, cols))
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
-        # (0 at every tile start); _tiles[r, t]: tile t's count; _before[r, t]: the counts
-        # of the tiles left of tile t.
-        self._within = np.zeros((rows, cols + 1), dtype=np.int32)
+        # (0 at every tile start), a byte each: a table of a value per cell, on a 9 M-cell
+        # grid 9 MB instead of 36 in the planner and again in the observer's replay;
+        # _tiles[r, t]: tile t's count; _before[r, t]: the counts of the tiles left of t.
+        self._within = np.zeros((rows, cols + 1), dtype=COUNT_WITHIN)
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)
         self._before = np.zeros((rows, cols // COUNT_TILE + 1), dtype=np.int32)
         self._recount(np.arange(rows))
@@ -528,7 +533,9 @@ class GuidedPolicy:
         self._lapped: set[Rect] = set()
         self._affines: dict[tuple[Rect, float], tuple[float, float, float, float]] = {}
         self._gaps_of: CoverageRaster | None = None
-        self._gaps: dict[Rect, tuple[int, np.ndarray]] = {}
+        self._gaps_pass = 0
+        # Per rectangle: the raster's version, its gap centres and their cells' flat indices.
+        self._gaps: dict[Rect, tuple[int, np.ndarray, np.ndarray]] = {}
         self._free_padded = np.pad(grid.free, 1)  # outside the grid counts as blocked
 
     def _fly(self, point: Point) -> Point:
@@ -647,19 +654,25 @@ class GuidedPolicy:
         target), a cell beyond its sides seen from the nearest point inside: where its
         completion candidates snap to. Kept until a change of the raster touches the
         window: a completion entry and the guess that steers it snap into the same few
-        rectangles, waypoint after waypoint, and a leg changes the cells of one or two."""
+        rectangles, waypoint after waypoint, and a leg changes the cells of one or two.
+        After such a change only the kept cells still uncovered stay, in their order: a
+        pass only ever covers more cells, so they are the window's gaps as a new look at
+        it would find them, at the cost of the gaps alone instead of the whole window."""
         raster = self.raster
-        if self._gaps_of is not raster:
-            self._gaps_of, self._gaps = raster, {}
+        if self._gaps_of is not raster or self._gaps_pass != raster.passes:
+            self._gaps_of, self._gaps_pass, self._gaps = raster, raster.passes, {}
         if rect in self._gaps:
-            since, centres = self._gaps[rect]
-            if not raster.changed_within(since, self._window(rect)):
-                self._gaps[rect] = (raster.version, centres)
-                return centres
-        cells = self._cells(rect)
+            since, centres, cells = self._gaps[rect]
+            if raster.changed_within(since, self._window(rect)):
+                left = np.take(raster.uncovered.reshape(-1), cells)
+                if not left.all():
+                    centres, cells = centres[left], cells[left]
+            self._gaps[rect] = (raster.version, centres, cells)
+            return centres
+        window = self._cells(rect)
         if self._band:
-            cells = cells & self._reach(rect)
-        j, i = np.nonzero(cells)
+            window = window & self._reach(rect)
+        j, i = np.nonzero(window)
         g = self.raster.grid
         i0, _, j0, _ = self._window(rect)
         r = g.resolution_m
@@ -669,7 +682,8 @@ class GuidedPolicy:
             t = interior(rect, INSET_M)
             centres = np.column_stack([np.clip(centres[:, 0], t.u0, t.u1),
                                        np.clip(centres[:, 1], t.v0, t.v1)])
-        self._gaps[rect] = (raster.version, centres)
+        cells = (j0 + j) * raster.uncovered.shape[1] + (i0 + i)
+        self._gaps[rect] = (raster.version, centres, cells)
         return centres
 
     def _candidates(self, draw: Draw) -> np.ndarray:
