@@ -26,7 +26,8 @@ ARDUPILOT_AIRSPEED_MAX_M_S (by search, on every leg's time) and what a constant 
 waypoint would add (least squares, at least 0), against the wind SITL really blows at the
 flight altitude. The simulators come from the CHAOSMISSION_* variables (tests/sitl.py). At
 the default 10x speed-up a 20-minute sortie takes about 2.5 minutes. Writes
-bench/out/sitl_flights.csv (or sitl_fit.csv, sitl_fit_wind.csv).
+bench/out/sitl_flights_FIELDS_FIRMWARES[_wind].csv, one per selection, so that a run of one
+firmware keeps another's (or sitl_fit.csv, sitl_fit_wind.csv).
 """
 
 from __future__ import annotations
@@ -288,6 +289,12 @@ def fit_wind(wind: fm.Wind, turbulence: float, speedup: float) -> list[dict]:
                                                      "fitted": ratio}]
 
 
+def flights_csv(fields: list[str], firmwares: list[str], wind: fm.Wind | None) -> Path:
+    """Where a run of these fields and firmwares writes its sorties' rows."""
+    name = "_".join(["sitl_flights", *fields, *firmwares, *(["wind"] if wind else [])])
+    return OUT / f"{name}.csv"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--field", action="append", choices=FIELDS)
@@ -319,11 +326,12 @@ def main() -> None:
     if wind is not None:
         firmwares = [f for f in firmwares if f == "ardupilot"]
     rows: list[dict] = []
+    out = flights_csv(args.field or FIELDS, firmwares, wind)
     for field in args.field or FIELDS:
         for firmware in firmwares:
             rows += measure(field, firmware, args.sorties, args.speedup, wind,
                             args.turbulence)
-            write_csv(str(OUT / "sitl_flights.csv"), rows)  # kept as it grows
+            write_csv(str(out), rows)  # kept as it grows
     for firmware in firmwares:
         ratios = [r["flown_over_estimate"] for r in rows if r["firmware"] == firmware]
         print(f"{firmware}: {len(ratios)} sorties, flown / estimate {min(ratios):.3f}-"

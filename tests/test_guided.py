@@ -617,3 +617,11 @@ def test_narrow_subregions_and_the_completion_accept_more_candidates():
     policy.enter([Rect(0, 0, 100, 100)], (10.0, 10.0), completing=False)
     assert shares == [pytest.approx(0.64), None, pytest.approx(0.64), None]
     assert policy._share(Draw(Rect(0, 0, 1, 1), 0.0)) == 0.8
+
+
+def test_a_tile_of_the_coverage_raster_counts_within_its_count_type():
+    """The running counts within a tile are stored in COUNT_WITHIN; a tile wider than its
+    range would wrap them silently."""
+    from chaosmission.planning.guided import COUNT_TILE, COUNT_WITHIN
+
+    assert np.iinfo(COUNT_WITHIN).max >= COUNT_TILE - 1

@@ -154,3 +154,25 @@ def test_revisit_intervals_are_those_of_free_cells_counted_one_by_one(points):
     assert s.revisit_max_min == max(intervals)
     assert s.revisit_mean_min == pytest.approx(np.mean(means), rel=1e-12)
     assert s.cells_revisited_share == len(means) / grid.free.sum()
+
+
+@pytest.mark.parametrize("band_cells", [1, 97, 1000])
+def test_metrics_counted_in_bands_of_rows_are_those_of_every_cell_at_once(
+        band_cells, monkeypatch):
+    """The revisit tables and first-cover counts are held one band of rows at a time; a
+    leg crossing bands, and a cell counted in a later band, give the same figures."""
+    from chaosmission.planning import metrics
+
+    field = LocalField(PAPER_FRAME, shapely.box(0, 0, 60, 40),
+                       (shapely.box(20, 10, 30, 25),), None)
+    grid = rasterize(field, 1.0, 2.0, 2.0, 0.0)
+    rng = np.random.default_rng(3)
+    uv = rng.uniform((0, 0), (60, 40), (80, 2))
+    path = CoveragePath(uv, np.full(len(uv), COVERAGE), np.zeros(len(uv), int),
+                        np.zeros(len(uv), int), ())
+    model = FlightModel("px4", 8.0)
+    whole = metrics.measure(grid, path, 5.0, model)
+    monkeypatch.setattr(metrics, "BAND_CELLS", band_cells)
+    banded = metrics.measure(grid, path, 5.0, model)
+    assert banded == whole
+    assert grid.free.shape[1] > 1 and band_cells < grid.free.size

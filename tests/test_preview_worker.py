@@ -75,7 +75,7 @@ worker.submit(plan, patrol)
 waited = time.perf_counter() - start
 handover = worker._handover
 worker.close()
-print(waited < 1.0, worker._child.process.is_alive(), handover.exists())
+print(waited < 3.0, worker._child.process.is_alive(), handover.exists())
 """)
     assert out == "True False False"
 

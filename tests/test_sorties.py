@@ -19,7 +19,18 @@ from chaosmission.planning.safety import check_path
 from tests.conftest import PAPER_FRAME, random_fields
 
 
-def _check_patrol(plan, patrol, limits):
+def _one_leg_fits(plan, limits, mission, first):
+    """Whether a sortie flying only the path's leg from waypoint ``first`` fits ``limits``."""
+    from chaosmission.mission.sorties import _Splitter
+
+    splitter = _Splitter(plan, limits, mission)
+    out = splitter._leg_out(first)
+    seconds = splitter._seconds(splitter._polyline(out, first, first + 1), splitter._sized_end)
+    return (seconds <= splitter.max_time_s
+            and splitter._sortie_items(out, first, first + 1) <= limits.max_items)
+
+
+def _check_patrol(plan, patrol, limits, mission=None):
     home = np.array(patrol.home_xy)
     for k, sortie in enumerate(patrol.sorties):
         assert sortie.index == k + 1
@@ -36,6 +47,8 @@ def _check_patrol(plan, patrol, limits):
         # (past that point only when not even that leg fits a battery).
         assert after.path_first in (before.path_last, before.path_last + 1)
         assert after.path_last > after.path_first or after.path_first == before.path_last + 1
+        if after.path_first == before.path_last + 1 and limits.budget_km is None:
+            assert not _one_leg_fits(plan, limits, mission or MissionSettings(), before.path_last)
         assert after.coverage_after >= before.coverage_after
 
 
@@ -56,7 +69,7 @@ def test_no_sortie_exceeds_a_limit_and_every_sortie_passes_the_gate(
     except SortieError as exc:
         assert "sub-region" in str(exc)
         return
-    _check_patrol(plan, patrol, limits)
+    _check_patrol(plan, patrol, limits, mission)
     assert patrol.sorties[-1].path_last == len(plan.path.uv) - 1
     assert patrol.stopped_by == "path end"
 
@@ -99,6 +112,7 @@ def test_the_budget_stops_the_patrol():
     assert patrol.stopped_by == "budget"
     assert patrol.total_length_m <= budget_km * 1000
     assert patrol.sorties[-1].path_last < full.sorties[-1].path_last
+    _check_patrol(plan, patrol, SortieLimits(budget_km=budget_km))
     far_start = plan_field(_walled_field(), PlanSettings(seed=3, start_xy=(250.0, 100.0)))
     with pytest.raises(SortieError, match=r"budget 0.01 km is less than .* sub-region \d+"):
         plan_sorties(far_start, SortieLimits(budget_km=0.01))
@@ -147,6 +161,20 @@ def test_the_sorties_see_every_cell_the_path_sees():
         by_sorties |= covered_cells(seen, sortie.uv, plan.settings.swath_m)
     assert not (by_path & ~by_sorties).any()
     assert patrol.path_waypoints_flown == len(plan.path.uv)
+
+
+def test_only_a_leg_that_fits_no_sortie_of_its_own_is_left_out():
+    """With room for a single waypoint per sortie, a sortie cannot always fly on from where
+    the last one ended; then, and only then, the next starts one waypoint later."""
+    plan = plan_field("missions/farm.geojson", PlanSettings(seed=5, until_coverage=0.5,
+                                                            score_predictability=False))
+    limits = SortieLimits(max_items=6)
+    patrol = plan_sorties(plan, limits)
+    _check_patrol(plan, patrol, limits)
+    pairs = list(zip(patrol.sorties, patrol.sorties[1:], strict=False))
+    assert any(after.path_first == before.path_last + 1 for before, after in pairs)
+    assert any(after.path_first == before.path_last for before, after in pairs)
+    assert patrol.sorties[-1].path_last == len(plan.path.uv) - 1
 
 
 @pytest.mark.parametrize(("name", "seed"), [("farm", 5), ("farm", 7), ("lshape", 5)])

@@ -203,8 +203,9 @@ def test_link_cut_mid_upload_fails_clearly_within_its_timeout(
             upload(bundle_of(100, firmware), settings)
         elapsed = time.monotonic() - started
         held = vehicle.items(MAV.MAV_MISSION_TYPE_MISSION)
-    # MAVSDK's five tries of 0.2 s, then the 3 s without heartbeat that make it "lost".
-    assert elapsed < MAVSDK_RETRIES * FAST_TIMEOUT_S + HEARTBEAT_LOST_AFTER_S + 2.0
+    # MAVSDK's five tries of 0.2 s, then the seconds without heartbeat that make it "lost"
+    # (about 5 s in all; the rest is room for a loaded machine, far short of a hang).
+    assert elapsed < MAVSDK_RETRIES * FAST_TIMEOUT_S + HEARTBEAT_LOST_AFTER_S + 5.0
     message = str(caught.value)
     assert isinstance(caught.value, LinkLost), message
     assert "while uploading the mission" in message

@@ -9,7 +9,9 @@ speed, end items included) and its endurance, as the firmware's flight model
 (:mod:`chaosmission.planning.flight_model`) times it: take-off, every leg with its corners, the
 legs home and the landing. Sortie k+1 resumes the chaotic path at sortie k's last
 waypoint, so the patrol as a whole is still the planned chaotic sequence, never a restart
-of it, and the leg between two sorties is flown too: the tracks see all the path sees.
+of it, and the leg between two sorties is flown too: the tracks see all the path sees (but
+for a leg that does not fit a sortie of its own, with the legs there and back, within the
+battery or the item storage: then the next sortie starts after it).
 
 Each sortie takes the longest run that fits, greedily. A cheap bound (the run's own
 modelled time, and the straight line home at cruise speed instead of the safe leg) rules
@@ -243,11 +245,16 @@ class _Splitter:
               ended_at: int | None = None) -> list[tuple[int, int]]:
         """The (first, last) path indices of each sortie from ``start`` to the path's end,
         each the longest run that fits ``cap_s`` seconds; it stops once there are more
-        than ``most``. ``ended_at``: where the sortie before ``start`` ended, if any."""
+        than ``most``. ``ended_at``: where the sortie before ``start`` ended, if any.
+        Under a cap below the endurance (evening out), a leg that does not fit is refused
+        instead of left out: the split without the cap flies it if a battery can."""
         ends: list[tuple[int, int]] = []
         while start < len(self.uv) and (most is None or len(ends) <= most):
             last = int(self._longest_run(start, math.inf, first=not ends, cap_s=cap_s))
             if last == start == ended_at:
+                if cap_s < self.max_time_s:
+                    raise SortieError(f"path waypoint {start}: the leg on from it does not "
+                                      f"fit {cap_s / 60:.1f} min")
                 start += 1  # not even the leg on from the last sortie's end fits
                 continue
             ends.append((start, last))
@@ -279,7 +286,7 @@ class _Splitter:
                 break
             try:
                 split = self._ends(start, cap, most=tail, ended_at=ended_at)
-            except SortieError:  # a waypoint out of reach at this cap
+            except SortieError:  # a waypoint or a leg out of reach at this cap
                 continue
             if len(split) <= tail:
                 return ends[:-tail] + split

@@ -353,8 +353,8 @@ class CoverageRaster:
         self._changed((0, rows, 0, cols))
         tiles = -(-cols // COUNT_TILE)
         # _within[r, c]: uncovered cells of row r from the start of c's tile up to column c
-        # (0 at every tile start), a byte each: a table of a value per cell, on a 9 M-cell
-        # grid 9 MB instead of 36 in the planner and again in the observer's replay;
+        # (0 at every tile start), a byte each (a tile's count is at most COUNT_TILE - 1):
+        # on a 9 M-cell grid 9 MB, in the planner and again in the observer's replay;
         # _tiles[r, t]: tile t's count; _before[r, t]: the counts of the tiles left of t.
         self._within = np.zeros((rows, cols + 1), dtype=COUNT_WITHIN)
         self._tiles = np.zeros((rows, tiles), dtype=np.int32)

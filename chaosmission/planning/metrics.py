@@ -31,8 +31,8 @@ DEFAULT_SWATH_M = 10.0
 # megabytes) on any field, at no cost in speed.
 BATCH_CELLS = 100_000
 # swath_passes' revisit tables hold this many cells' rows at a time (20 bytes a cell):
-# on a 9 M-cell grid, a band rather than every cell at once keeps 160 MB off the
-# command's peak, for the legs streamed once per band they reach.
+# on a 9 M-cell grid, a band rather than every cell at once is 20 MB instead of 180 at
+# the command's peak, for the legs streamed once per band they reach.
 BAND_CELLS = 1 << 20
 
 
@@ -321,7 +321,7 @@ def _surveillance(grid: Grid, uv: np.ndarray, passes: SwathPasses) -> Surveillan
 def _first_cover_counts(grid: Grid, first: np.ndarray, legs: int) -> np.ndarray:
     """How many free cells each of ``legs`` legs covers first (a path of one point has one
     leg, of length 0), counted ``BAND_CELLS`` cells' rows at a time: the free cells' legs
-    of a 9 M-cell grid at once, and their 64-bit copy for the count, were 90 MB."""
+    of a 9 M-cell grid at once, and their 64-bit copy for the count, would be 90 MB."""
     per_leg = np.zeros(legs, dtype=np.int64)
     rows, cols = grid.shape
     band_rows = max(1, BAND_CELLS // cols)
@@ -352,7 +352,7 @@ def swath_passes(grid: Grid, uv: np.ndarray, swath_m: float, minutes: np.ndarray
     intervals and their count) are held for one band of ``BAND_CELLS`` cells' rows at a
     time, each band streaming the legs that reach it: a cell's figures come from its own
     passes in leg order, whichever band it is counted in, and on a 9 M-cell grid the
-    tables of every cell at once were the command's peak. The cells' mean intervals are
+    tables of every cell at once would make the command's peak. The cells' mean intervals are
     kept in row-major order, so that their mean is the one of all cells at once."""
     rows, cols = grid.shape
     first = np.full(grid.free.size, -1, dtype=np.int32)
